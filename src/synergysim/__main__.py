@@ -1,0 +1,3 @@
+from synergysim.cli import main
+
+main()

@@ -1,0 +1,34 @@
+"""The one exception type for bad input.
+
+Every problem a user can fix (a corrupt file, a missing muscle, an impossible angle) is raised as
+:class:`InputError`, carrying the offending file (or option) and a sentence saying what is wrong.
+The CLI turns it into one line on stderr and exit code 2; a batch run records it and goes on.
+"""
+
+from __future__ import annotations
+
+from os import PathLike
+
+
+class InputError(ValueError):
+    """Bad input: names the file (or option) and the problem.
+
+    Parameters
+    ----------
+    source : str or path-like or None
+        The file, folder or option the problem was found in.
+    reason : str
+        What is wrong, in words a user can act on.
+    """
+
+    def __init__(self, source: str | PathLike | None, reason: str):
+        self.source = None if source is None else str(source)
+        self.reason = reason
+        super().__init__(f"{self.source}: {reason}" if self.source else reason)
+
+
+def check_option(name: str, value, allowed) -> None:
+    """Raise :class:`InputError` unless ``value`` is one of ``allowed``."""
+    if value not in allowed:
+        allowed_text = ", ".join(repr(a) for a in allowed)
+        raise InputError(name, f"allowed values are {allowed_text}, but got {value!r} instead")
