@@ -19,6 +19,8 @@ __version__ = "0.1.0"
 _LAZY = {
     "read": "synergysim.io",
     "read_study": "synergysim.io",
+    "run_study": "synergysim.study",
+    "StudyResult": "synergysim.study",
 }
 
 

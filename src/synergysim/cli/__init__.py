@@ -16,7 +16,11 @@ from synergysim.errors import InputError
 
 #: Modules of this package that add commands; each defines ``register(group)``.
 COMMAND_MODULES = (
-
+    "emg_commands",
+    "io_commands",
+    "study_commands",
+    "synthetic_commands",
+    "evolve_commands",
 )
 
 

@@ -1,0 +1,159 @@
+"""Commands ``trials``, ``activations`` and ``synergies``: thin wrappers over :mod:`synergysim.emg`
+and :mod:`synergysim.synergies`."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from synergysim.cli._output import emit_json
+from synergysim.errors import InputError
+
+
+def parse_trials(text: str) -> int | str:
+    """``"6"`` -> 6, ``"auto"`` -> "auto"; InputError naming ``--trials`` otherwise."""
+    if str(text).strip().lower() == "auto":
+        return "auto"
+    try:
+        value = int(text)
+    except ValueError:
+        raise InputError("--trials", f"expected a whole number or 'auto', got {text!r}") from None
+    if value < 1:
+        raise InputError("--trials", f"expected at least 1, got {value}")
+    return value
+
+
+def _load(path: str):
+    """A Study for a folder, else a one-recording list."""
+    from synergysim.io import read, read_study
+
+    target = Path(path)
+    if not target.exists():
+        raise InputError(target, "no such file or folder")
+    if target.is_dir():
+        study = read_study(target)
+        if not study.recordings:
+            reasons = "; ".join(f"{s}: {why}" for s, why in study.failures[:3])
+            raise InputError(target, "no readable recording in the folder" + (f" ({reasons})" if reasons else ""))
+        return study
+    return [read(target)]
+
+
+_TRIALS_HELP = "Contractions per recording (k of K-means), or 'auto' to find how many."
+
+
+@click.command("trials")
+@click.argument("file", type=click.Path(dir_okay=False))
+@click.option("--trials", "n_trials", default="6", show_default=True, help=_TRIALS_HELP)
+@click.option("--json", "as_json", is_flag=True, help="Write one JSON document to stdout.")
+def trials_command(file, n_trials, as_json):
+    """Localise the contractions (trials) of one recording FILE (the paper's method)."""
+    from synergysim.emg.trials import locate_recording_activity
+
+    (recording,) = _load(file)
+    found = locate_recording_activity(recording, n_trials=parse_trials(n_trials))
+    trials = [t.as_dict() for t in found.trials]
+    if as_json:
+        emit_json({"source": str(file), "snr_db": found.snr_db, "trials": trials, "notes": found.notes})
+        return
+    click.echo(f"{file}: {len(trials)} trial(s), activity {found.snr_db:.1f} dB above the noise floor")
+    for t in trials:
+        click.echo(f"  {t['index']:>3}  {t['start_s']:9.3f} - {t['end_s']:9.3f} s   centre {t['centre_s']:9.3f} s")
+    for note in found.notes:
+        click.echo(f"  note: {note}")
+
+
+@click.command("activations")
+@click.argument("file_or_study", type=click.Path())
+@click.option("--trials", "n_trials", default="6", show_default=True, help=_TRIALS_HELP)
+@click.option("--method", type=click.Choice(["paper", "standard"]), default="paper", show_default=True,
+              help="The paper's frequency-weighted amplitude, or the SENIAM envelope pipeline.")
+@click.option("--cutoff", "cutoff_hz", type=float, default=None, help="Paper method: a given cut-off (Hz).")
+@click.option("--json", "as_json", is_flag=True, help="Write one JSON document to stdout.")
+@click.option("--out", type=click.Path(dir_okay=False), default=None, help="Write the activation table (CSV).")
+def activations_command(file_or_study, n_trials, method, cutoff_hz, as_json, out):
+    """Activations (0-1) per muscle and trial of a recording file or a study folder."""
+    from synergysim.emg.activations import compute_activations
+
+    if as_json and out:
+        raise InputError("--out", "give either --json or --out, not both")
+    recordings = _load(file_or_study)
+    result = compute_activations(recordings, method=method, n_trials=parse_trials(n_trials), cutoff_hz=cutoff_hz)
+    table = result.table
+    if out:
+        try:
+            table.to_csv(out, index=False)
+        except OSError as error:
+            raise InputError(out, f"cannot write the table: {error.strerror or error}") from None
+    if as_json:
+        rows = table[["recording", "subject", "knee_angle_deg", "position", "trial", "start_s", "end_s", "muscle",
+                      "activation", "flag"]].to_dict(orient="records")
+        emit_json({"method": method, "cutoff_hz": result.cutoff_hz, "activations": rows, "notes": result.notes,
+                   "quality": result.quality[result.quality["flag"] != "ok"][["recording", "muscle", "flag"]]
+                   .to_dict(orient="records")})
+        return
+    if not out:
+        wide = table.pivot_table(index=["recording", "trial"], columns="muscle", values="activation", sort=False)
+        click.echo(wide.round(3).to_string())
+    cut = f", cut-off {result.cutoff_hz:.1f} Hz" if result.cutoff_hz is not None else ""
+    click.echo(f"{table['recording'].nunique()} recording(s), {len(table)} rows ({method} method{cut})"
+               + (f" -> {out}" if out else ""))
+    for note in result.notes:
+        click.echo(f"note: {note}")
+
+
+@click.command("synergies")
+@click.argument("study", type=click.Path())
+@click.option("--trials", "n_trials", default="6", show_default=True, help=_TRIALS_HELP)
+@click.option("--method", type=click.Choice(["paper", "standard"]), default="paper", show_default=True,
+              help="Activation pipeline.")
+@click.option("--vaf", "vaf_threshold", type=float, default=0.9, show_default=True,
+              help="Smallest variance accounted for (0-1).")
+@click.option("--by", type=click.Choice(["subject", "all"]), default="subject", show_default=True,
+              help="One synergy set per subject (and their similarity), or one for all trials.")
+@click.option("--json", "as_json", is_flag=True, help="Write one JSON document to stdout.")
+def synergies_command(study, n_trials, method, vaf_threshold, by, as_json):
+    """Muscle synergies (NMF of the trial activations) of a study, chosen by VAF."""
+    from synergysim.emg.activations import compute_activations
+    from synergysim.emg.analysis import activation_matrix
+    from synergysim.synergies import extract_synergies, synergy_similarity
+
+    if not 0 < vaf_threshold <= 1:
+        raise InputError("--vaf", f"must lie in (0, 1], got {vaf_threshold}")
+    result = compute_activations(_load(study), method=method, n_trials=parse_trials(n_trials))
+    table = result.table.dropna(subset=["activation"])
+    if table.empty:
+        raise InputError(study, "no trial with usable activations")
+    groups = {"all": table} if by == "all" else {str(s): g for s, g in table.groupby(table["subject"].astype(str))}
+    found = {}
+    for name, part in groups.items():
+        matrix = activation_matrix(part)
+        if len(matrix) < 2:
+            continue
+        found[name] = extract_synergies(matrix, vaf_threshold=vaf_threshold)
+    if not found:
+        raise InputError(study, "too few trials for synergies (need at least 2 per group)")
+    similarity = synergy_similarity(found) if len(found) > 1 else None
+    document = {
+        "method": method, "vaf_threshold": vaf_threshold,
+        "groups": [{"group": name, "n_synergies": r.n_synergies, "vaf": r.vaf, "muscles": r.muscles,
+                    "weights": r.weights.tolist(), "vaf_per_muscle": r.vaf_per_muscle.tolist(),
+                    "vaf_by_rank": r.vaf_by_rank.to_dict(orient="records")} for name, r in found.items()],
+        "similarity": [] if similarity is None else similarity.to_dict(orient="records"),
+    }
+    if as_json:
+        emit_json(document)
+        return
+    for name, r in found.items():
+        click.echo(f"{name}: {r.n_synergies} synergies, VAF {100 * r.vaf:.1f} %")
+        click.echo(r.weights_table().round(3).to_string())
+    if similarity is not None:
+        click.echo("similarity (mean cosine after optimal matching):")
+        click.echo(similarity.round(3).to_string(index=False))
+
+
+def register(group) -> None:
+    group.add_command(trials_command)
+    group.add_command(activations_command)
+    group.add_command(synergies_command)

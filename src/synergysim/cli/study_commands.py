@@ -1,0 +1,131 @@
+"""Commands ``run`` (the whole pipeline over a study folder) and ``demo`` (the same on a synthetic study).
+
+Thin wrappers over :func:`synergysim.study.run_study`; heavy modules are imported inside the
+commands so ``synergysim --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from synergysim.cli._output import emit_json, parse_float_list
+
+#: Demo study size (issue 6: 3 subjects x 4 angles x 6 trials unless told otherwise).
+DEMO_SUBJECTS = 3
+DEMO_ANGLES = "0,20,60,90"
+DEMO_TRIALS = 6
+
+
+def _execution_options(command):
+    command = click.option("--quiet", "-q", is_flag=True, help="Plain log lines on stderr instead of the progress bar.")(command)
+    command = click.option("--resume", is_flag=True, help="Reuse finished units cached in OUT (redo nothing finished).")(command)
+    command = click.option(
+        "--scheduler", metavar="ADDRESS", default=None,
+        help="Address of a running Dask distributed scheduler (e.g. tcp://10.0.0.1:8786) to run the units on.",
+    )(command)
+    command = click.option(
+        "--workers", type=click.IntRange(min=1), default=None,
+        help="Start a local Dask cluster of N worker processes (loopback only). Default: serial in-process.",
+    )(command)
+    return command
+
+
+@click.command("run")
+@click.argument("study", type=click.Path(path_type=Path))
+@click.option("--out", "-o", "out", type=click.Path(path_type=Path), required=True, help="Output folder (tables, figures, report.html).")
+@click.option("--config", "config_path", type=click.Path(path_type=Path), default=None, help="TOML file with the parameters of every stage (defaults for the rest).")
+@click.option("--method", type=click.Choice(["paper", "standard"]), default=None, help="EMG activation method (overrides the config).")
+@click.option("--solver", default=None, help="Solver of the evolved patterns, e.g. ga, cmaes, static-opt (overrides the config).")
+@_execution_options
+@click.option("--json", "as_json", is_flag=True, help="Print a JSON summary (paths, counts, exit code) on stdout.")
+def run_command(study, out, config_path, method, solver, workers, scheduler, resume, quiet, as_json):
+    """Run the whole pipeline over the STUDY folder and write tables, figures and OUT/report.html.
+
+    Exit code 0 when every recording was analysed, 3 when some failed (listed in the failures
+    table and the report), 2 when the study itself is unusable (no readable recording, bad config).
+    """
+    from synergysim.study import load_config, run_study
+
+    config = load_config(config_path, overrides=_overrides(method=method, solver=solver))
+    result = run_study(
+        study, config, out=out, workers=workers, scheduler=scheduler, resume=resume,
+        progress="plain" if quiet else "auto",
+    )
+    _finish(result, as_json)
+    return result.exit_code
+
+
+def _overrides(*, method, solver) -> dict:
+    overrides: dict = {}
+    if method is not None:
+        overrides.setdefault("activations", {})["method"] = method
+    if solver is not None:
+        overrides.setdefault("evolve", {})["solver"] = solver
+    return overrides
+
+
+def _finish(result, as_json: bool) -> None:
+    summary = result.summary()
+    if as_json:
+        emit_json(summary)
+        return
+    click.echo(f"report: {summary['report']}")
+    if result.failures is not None and len(result.failures):
+        click.echo(f"{len(result.failures)} recording(s) failed; see the failures table and the report", err=True)
+
+
+@click.command("demo")
+@click.option("--out", "-o", "out", type=click.Path(path_type=Path), default=Path("synergysim-demo"), show_default=True, help="Folder for the synthetic study and the results.")
+@click.option("--subjects", type=click.IntRange(min=1), default=DEMO_SUBJECTS, show_default=True, help="Number of synthetic subjects.")
+@click.option("--angles", default=DEMO_ANGLES, show_default=True, help="Knee flexion angles in degrees, comma-separated.")
+@click.option("--trials", type=click.IntRange(min=1), default=DEMO_TRIALS, show_default=True, help="Contractions per recording.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the synthetic study.")
+@click.option("--config", "config_path", type=click.Path(path_type=Path), default=None, help="TOML file with the parameters of every stage.")
+@click.option("--generate-only", is_flag=True, help="Only write the synthetic study; do not run the pipeline.")
+@_execution_options
+@click.option("--json", "as_json", is_flag=True, help="Print a JSON summary on stdout.")
+def demo_command(out, subjects, angles, trials, seed, config_path, generate_only, workers, scheduler, resume, quiet, as_json):
+    """Generate the synthetic study (with its ground truth) in OUT/study, run the pipeline, print the report's path.
+
+    The study follows the paper's protocol (Feldotto et al. 2022): per subject and knee angle one
+    recording of 7 muscles with isometric contractions separated by rests.
+    """
+    from synergysim.study.demo import generate_demo_study
+
+    angle_values = parse_float_list(angles, "--angles")
+    study_dir, truth = generate_demo_study(out, subjects=subjects, angles=angle_values, trials=trials, seed=seed)
+    n_files = len(truth.get("recordings", []))
+    from synergysim.study.stages import missing_stages
+
+    missing = missing_stages()
+    if missing and not generate_only:
+        click.echo(f"synergysim: the pipeline is not complete yet (missing {', '.join(missing)}); "
+                   "only the synthetic study was written", err=True)
+        generate_only = True
+    if generate_only:
+        if as_json:
+            emit_json({"study": str(study_dir), "recordings": n_files, "ground_truth": str(study_dir / "ground_truth.json")})
+        else:
+            click.echo(f"wrote synthetic study: {study_dir} ({n_files} recordings, "
+                       f"{subjects} subjects x {len(angle_values)} angles x {trials} trials)")
+            click.echo(f"ground truth: {study_dir / 'ground_truth.json'}")
+        return 0
+    from synergysim.study import load_config, run_study
+
+    if not quiet:
+        click.echo(f"wrote synthetic study: {study_dir} ({n_files} recordings)", err=True)
+    config = load_config(config_path, overrides={"trials": {"n_trials": trials}})
+    result = run_study(
+        study_dir, config, out=Path(out) / "results", workers=workers, scheduler=scheduler,
+        resume=resume, progress="plain" if quiet else "auto",
+    )
+    _finish(result, as_json)
+    return result.exit_code
+
+
+def register(group: click.Group) -> None:
+    """Add ``run`` and ``demo`` to the ``synergysim`` command group."""
+    group.add_command(run_command)
+    group.add_command(demo_command)

@@ -1,0 +1,102 @@
+"""Command ``simulate-study``: write a synthetic knee-extension study with its ground truth.
+
+A thin wrapper over :func:`synergysim.synthetic.write_study`; the generator (and scipy) is
+imported inside the command so ``synergysim --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from synergysim.cli._output import emit_json, parse_float_list
+from synergysim.errors import InputError
+
+# API option name -> command-line option, so an error names what the user typed
+_OPTION_NAMES = {
+    "subjects": "--subjects", "angles": "--angles", "trials": "--trials", "seed": "--seed",
+    "rest_s": "--rest", "trial_s": "--trial-length", "position": "--position",
+    "artefact_probability": "--artefact-probability",
+}
+
+
+@click.command("simulate-study")
+@click.option("--out", "-o", "out", type=click.Path(path_type=Path), required=True,
+              help="Study folder to write (Leeds layout: <Position>/<angle>deg/<subject>/<subject>_<angle>deg.csv).")
+@click.option("--subjects", type=int, default=3, show_default=True, help="Number of subjects (p1, p2, ...).")
+@click.option("--angles", default="0,20,60,90", show_default=True,
+              help="Knee flexion angles, whole degrees in 0-120 (0 = straight), comma-separated.")
+@click.option("--trials", type=int, default=6, show_default=True, help="Isometric contractions per recording.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed; the same seed writes the same bytes.")
+@click.option("--rest", "rest_s", type=float, default=4.0, show_default=True, help="Rest between contractions, seconds.")
+@click.option("--trial-length", "trial_s", type=float, default=5.0, show_default=True, help="Contraction length, seconds.")
+@click.option("--position", default="Supine", show_default=True, help="Position label (first folder of the layout).")
+@click.option("--artefact-probability", type=float, default=0.3, show_default=True,
+              help="Chance that a recording holds a movement artefact.")
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON document describing what was written.")
+def simulate_study_command(out, subjects, angles, trials, seed, rest_s, trial_s, position, artefact_probability, as_json):
+    """Write a synthetic isometric knee-extension study and OUT/ground_truth.json.
+
+    Per subject and knee angle one CSV of 7 muscles (RF VL VM ST BF MG TA, volts, 1900-2000 Hz)
+    with TRIALS contractions of about 5 s separated by rests, as in Feldotto et al. (2022).
+    The ground truth lists each contraction's span, effort, sub-maximal flag and activations.
+    """
+    from synergysim.synthetic import write_study
+
+    angle_values = parse_float_list(angles, "--angles")
+    try:
+        truth = write_study(
+            out, subjects=subjects, angles=angle_values, trials=trials, seed=seed, rest_s=rest_s,
+            trial_s=trial_s, position=position, artefact_probability=artefact_probability,
+        )
+    except InputError as error:
+        if error.source in _OPTION_NAMES:
+            raise InputError(_OPTION_NAMES[error.source], error.reason) from None
+        raise
+    files = [
+        {
+            "file": str(out / r["file"]), "subject": r["subject"], "knee_angle_deg": r["knee_angle_deg"],
+            "position": r["position"], "rate_hz": r["rate_hz"], "n_samples": r["n_samples"],
+            "n_trials": len(r["trials"]),
+            "submaximal_trials": [t["index"] for t in r["trials"] if t["submaximal"]],
+            "artefacts": len(r["artefacts"]), "bytes": (out / r["file"]).stat().st_size,
+        }
+        for r in truth["recordings"]
+    ]
+    summary = {
+        "out": str(out),
+        "ground_truth": str(out / "ground_truth.json"),
+        "seed": truth["seed"],
+        "subjects": truth["options"]["subjects"],
+        "angles_deg": truth["options"]["angles_deg"],
+        "position": truth["options"]["position"],
+        "trials": truth["options"]["trials"],
+        "muscles": truth["muscles"],
+        "n_files": len(files),
+        "total_bytes": sum(f["bytes"] for f in files),
+        "files": files,
+    }
+    if as_json:
+        emit_json(summary)
+        return 0
+    click.echo(
+        f"wrote {_count(len(files), 'recording')} to {out}: {_count(len(summary['subjects']), 'subject')} "
+        f"({', '.join(summary['subjects'])}) x {_count(len(summary['angles_deg']), 'angle')} "
+        f"({', '.join(str(a) for a in summary['angles_deg'])} deg) x {_count(summary['trials'], 'trial')}, "
+        f"{summary['total_bytes'] / 1e6:.1f} MB"
+    )
+    for f in files:
+        extra = f", sub-maximal trial(s) {', '.join(map(str, f['submaximal_trials']))}" if f["submaximal_trials"] else ""
+        click.echo(f"  {f['file']}  {f['rate_hz']:.1f} Hz, {f['n_samples']} samples{extra}")
+    click.echo(f"ground truth: {summary['ground_truth']}")
+    return 0
+
+
+def _count(n: int, noun: str) -> str:
+    return f"{n} {noun}" + ("" if n == 1 else "s")
+
+
+def register(group: click.Group) -> None:
+    """Add ``simulate-study`` to the ``synergysim`` command group."""
+    group.add_command(simulate_study_command)

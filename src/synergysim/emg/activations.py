@@ -1,0 +1,294 @@
+"""From raw recordings to one activation per muscle per trial, by either pipeline.
+
+``method="paper"`` (Feldotto et al. 2022, Sec. 4.1): trials localised (or given), the cut-off found
+on the spectrum averaged over the study's trials, the frequency-weighted amplitude per muscle and
+trial, normalised to the subject's RF reference and clipped to [0, 1].
+
+``method="standard"`` (SENIAM): linear envelope (DC removal, 20-450 Hz band-pass, rectification,
+6 Hz low-pass), its RMS over a window centred on each trial, normalised per muscle to the maximum
+over the subject's trials (or to a given MVC).
+
+Both give the same long table (one row per recording, trial and muscle).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+
+from synergysim.emg.features import frequency_weighted_amplitude, moving_rms, window_rms
+from synergysim.emg.filters import SENIAM_BAND_HZ, ENVELOPE_CUTOFF_HZ, band_edges, linear_envelope, remove_dc
+from synergysim.emg.normalise import normalise_table
+from synergysim.emg.quality import recording_quality
+from synergysim.emg.spectrum import CutoffResult, average_spectrum, cutoff_frequency
+from synergysim.emg.trials import PAPER_N_TRIALS, Localisation, Trial, locate_recording_activity
+from synergysim.errors import InputError, check_option
+
+METHODS = ("paper", "standard")
+
+#: Columns of :attr:`ActivationResult.table`, in order.
+TABLE_COLUMNS = ["recording", "subject", "knee_angle_deg", "position", "trial", "start_s", "end_s", "centre_s",
+                 "muscle", "feature", "reference", "activation", "flag", "method"]
+
+
+@dataclass
+class ActivationResult:
+    """What :func:`compute_activations` found.
+
+    ``table`` the long activation table (see :data:`TABLE_COLUMNS`; ``flag`` is the channel's
+    quality flag, ``activation`` in [0, 1], NaN for a flat channel); ``cutoff_hz`` (paper method,
+    else None) and ``cutoff`` (the :class:`~synergysim.emg.spectrum.CutoffResult`); ``trials``
+    recording id -> list of :class:`~synergysim.emg.trials.Trial`; ``quality`` one row per
+    recording and channel (recording, muscle, std_v, clipped_fraction, flat, clipped, flag);
+    ``localisations`` recording id -> :class:`~synergysim.emg.trials.Localisation` (when
+    localised); ``notes`` what was skipped, merged or clipped, in words.
+    """
+
+    table: pd.DataFrame
+    method: str
+    cutoff_hz: float | None
+    trials: dict[str, list[Trial]]
+    quality: pd.DataFrame
+    cutoff: CutoffResult | None = None
+    localisations: dict[str, Localisation] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
+    params: dict = field(default_factory=dict)
+
+
+def recording_id(recording, index: int) -> str:
+    """The id of a recording in result tables: its source path, or a label built from its condition."""
+    if recording.source is not None:
+        return str(recording.source)
+    parts = [recording.position, recording.subject,
+             None if recording.knee_angle_deg is None else f"{recording.knee_angle_deg:g}deg"]
+    label = "/".join(str(p) for p in parts if p is not None)
+    return label or f"recording{index + 1}"
+
+
+def _as_recordings(recordings):
+    from synergysim.recording import Recording, Study
+
+    if isinstance(recordings, Recording):
+        return [recordings]
+    if isinstance(recordings, Study):
+        return list(recordings.recordings)
+    recordings = list(recordings)
+    if not all(isinstance(r, Recording) for r in recordings):
+        raise InputError("recordings", "expected a Study, a Recording or a list of Recordings")
+    return recordings
+
+
+def _trial_samples(trial: Trial, rate_hz: float, n_samples: int) -> tuple[int, int]:
+    first = max(0, int(round(trial.start_s * rate_hz)))
+    last = min(n_samples, int(round(trial.end_s * rate_hz)))
+    return first, last
+
+
+def compute_activations(
+    recordings,
+    *,
+    method: str = "paper",
+    n_trials: int | str = PAPER_N_TRIALS,
+    trials: dict | list | None = None,
+    muscles=None,
+    cutoff_hz: float | None = None,
+    low_hz: float = 20.0,
+    n_bins: int = 50,
+    n_sd: float = 1.0,
+    reference_muscle: str | None = "default",
+    scope: str = "subject",
+    mvc=None,
+    band_hz: tuple[float, float] = SENIAM_BAND_HZ,
+    envelope_hz: float = ENVELOPE_CUTOFF_HZ,
+    order: int = 4,
+    window_s: float | None = None,
+    localisation: dict | None = None,
+    quality: dict | None = None,
+) -> ActivationResult:
+    """Activations per muscle per trial of a study (or of recordings), by the paper's or the standard method.
+
+    Parameters
+    ----------
+    recordings : Study, Recording or list of Recording
+    method : {"paper", "standard"}, default="paper"
+    n_trials : int or "auto", default=6
+        Trials to localise per recording (see :func:`~synergysim.emg.trials.locate_activity`).
+    trials : dict, optional
+        Given trials instead of localisation: recording id (see :func:`recording_id`) -> list of
+        Trial (from :func:`~synergysim.emg.trials.trials_from_events` or
+        :func:`~synergysim.emg.trials.trials_from_table`); a plain list for a single recording.
+        Recordings not in the dict are localised.
+    muscles : sequence of str, optional
+        Muscles to analyse (default: every recorded channel).
+    cutoff_hz : float, optional
+        Paper method: a given cut-off instead of the study's heuristic cut-off.
+    low_hz, n_bins, n_sd
+        Paper method: lowest frequency of the feature and the cut-off heuristic's settings.
+    reference_muscle : str or None, default "RF" for the paper, None for the standard method
+        Muscle whose reference normalises all (None: each muscle its own).
+    scope : {"subject", "recording", "trial"}, default="subject"
+        Over which trials the reference is the maximum; "trial" is per-trial scaling.
+    mvc : Recording, dict of subject -> Recording, or dict of values, optional
+        Given references. A Recording (standard method): the maximum moving RMS (``window_s``)
+        of its envelope per muscle. Values: ``{muscle: feature}`` or ``{subject: {muscle: feature}}``.
+    band_hz, envelope_hz, order, window_s
+        Standard method: band-pass edges (Hz), envelope low-pass (Hz), Butterworth order, and the
+        RMS window (s) centred on each trial; default None: the trial's whole span (the most
+        samples, so the least estimation noise). An MVC recording uses a moving window of
+        ``window_s`` (1 s if None).
+    localisation : dict, optional
+        Keywords for :func:`~synergysim.emg.trials.locate_activity`.
+    quality : dict, optional
+        Keywords for :func:`~synergysim.emg.quality.channel_quality`.
+
+    Returns
+    -------
+    ActivationResult
+    """
+    check_option("method", method, METHODS)
+    check_option("scope", scope, ("subject", "recording", "trial"))
+    if reference_muscle == "default":
+        reference_muscle = "RF" if method == "paper" else None
+    recordings = _as_recordings(recordings)
+    if not recordings:
+        raise InputError("recordings", "no recordings to analyse")
+    if isinstance(trials, list):
+        if len(recordings) != 1:
+            raise InputError("trials", "a list of trials fits one recording; give a dict recording id -> trials")
+        trials = {recording_id(recordings[0], 0): trials}
+    trials = dict(trials or {})
+    notes: list[str] = []
+    found_trials: dict[str, list[Trial]] = {}
+    localisations: dict[str, Localisation] = {}
+    quality_rows = []
+    work = []  # (id, recording, used muscles, trials, flags)
+    ids_seen: dict[str, int] = {}
+    for index, recording in enumerate(recordings):
+        rid = recording_id(recording, index)
+        if rid in ids_seen:
+            ids_seen[rid] += 1
+            rid = f"{rid}#{ids_seen[rid]}"
+        else:
+            ids_seen[rid] = 1
+        used = list(recording.muscles if muscles is None else muscles)
+        recording.require_muscles(used)
+        flags = recording_quality(recording, **(quality or {}))
+        flags.insert(0, "recording", rid)
+        quality_rows.append(flags)
+        flag_of = dict(zip(flags["muscle"], flags["flag"]))
+        for muscle in used:
+            if flag_of[muscle] != "ok":
+                notes.append(f"{rid}: channel {muscle} is {flag_of[muscle]}")
+        if rid in trials:
+            rec_trials = list(trials[rid])
+            for trial in rec_trials:
+                if trial.start_s >= recording.duration_s or trial.end_s <= 0:
+                    raise InputError(rid, f"given trial {trial.index} ({trial.start_s:g}-{trial.end_s:g} s) lies outside the "
+                                          f"{recording.duration_s:g} s recording")
+        else:
+            good = [m for m in used if flag_of[m] != "flat"]
+            if not good:
+                notes.append(f"{rid}: every channel is flat; no trials")
+                rec_trials = []
+            else:
+                found = locate_recording_activity(recording, n_trials=n_trials, muscles=good, **(localisation or {}))
+                localisations[rid] = found
+                rec_trials = found.trials
+                notes.extend(f"{rid}: {note}" for note in found.notes)
+        if not rec_trials:
+            notes.append(f"{rid}: no trials found (no contraction?); the recording adds no rows")
+        found_trials[rid] = rec_trials
+        work.append((rid, recording, used, rec_trials, flag_of))
+
+    cutoff = None
+    features: dict[tuple[str, int, str], float] = {}
+    if method == "paper":
+        segments, rates = [], []
+        prepared = []
+        for rid, recording, used, rec_trials, flag_of in work:
+            emg = remove_dc(np.vstack([recording.channel(m) for m in used]))
+            prepared.append(emg)
+            for trial in rec_trials:
+                first, last = _trial_samples(trial, recording.rate_hz, recording.n_samples)
+                for row, muscle in enumerate(used):
+                    if flag_of[muscle] != "flat" and last - first >= 8:
+                        segments.append(emg[row, first:last])
+                        rates.append(recording.rate_hz)
+        if cutoff_hz is None:
+            if not segments:
+                raise InputError("recordings", "no trial was found in any recording, so no cut-off frequency can be computed")
+            freqs, amplitude = average_spectrum(segments, rates)
+            cutoff = cutoff_frequency(freqs, amplitude, n_bins=n_bins, n_sd=n_sd, low_hz=low_hz)
+            cutoff_hz = cutoff.cutoff_hz
+            if cutoff.note:
+                notes.append(f"cut-off: {cutoff.note}")
+        for (rid, recording, used, rec_trials, flag_of), emg in zip(work, prepared):
+            for trial in rec_trials:
+                first, last = _trial_samples(trial, recording.rate_hz, recording.n_samples)
+                values = frequency_weighted_amplitude(emg[:, first:last], recording.rate_hz, cutoff_hz=cutoff_hz, low_hz=low_hz)
+                for muscle, value in zip(used, values):
+                    features[(rid, trial.index, muscle)] = float(value)
+    else:
+        for rid, recording, used, rec_trials, flag_of in work:
+            if not rec_trials:
+                continue
+            low, high, note = band_edges(recording.rate_hz, *band_hz)
+            if note:
+                notes.append(f"{rid}: {note}")
+            envelope = linear_envelope(np.vstack([recording.channel(m) for m in used]), recording.rate_hz,
+                                       band_hz=(low, high), envelope_hz=envelope_hz, order=order)
+            for trial in rec_trials:
+                values = window_rms(envelope, recording.rate_hz, start_s=trial.start_s, end_s=trial.end_s, window_s=window_s)
+                for muscle, value in zip(used, values):
+                    features[(rid, trial.index, muscle)] = float(value)
+
+    rows = []
+    for rid, recording, used, rec_trials, flag_of in work:
+        for trial in rec_trials:
+            for muscle in used:
+                value = features[(rid, trial.index, muscle)]
+                rows.append({
+                    "recording": rid, "subject": recording.subject, "knee_angle_deg": recording.knee_angle_deg,
+                    "position": recording.position, "trial": trial.index, "start_s": trial.start_s,
+                    "end_s": trial.end_s, "centre_s": trial.centre_s, "muscle": muscle,
+                    "feature": np.nan if flag_of[muscle] == "flat" else value, "flag": flag_of[muscle],
+                })
+    table = pd.DataFrame(rows, columns=[c for c in TABLE_COLUMNS if c not in ("reference", "activation", "method")])
+    references = _mvc_references(mvc, method=method, band_hz=band_hz, envelope_hz=envelope_hz, order=order,
+                                 window_s=window_s, muscles=muscles)
+    table = normalise_table(table, reference_muscle=reference_muscle, scope=scope, mvc=references)
+    table["method"] = method
+    table = table[TABLE_COLUMNS]
+    quality_table = pd.concat(quality_rows, ignore_index=True)
+    params = {"method": method, "n_trials": n_trials, "cutoff_hz": cutoff_hz, "low_hz": low_hz,
+              "reference_muscle": reference_muscle, "scope": scope, "band_hz": tuple(band_hz),
+              "envelope_hz": envelope_hz, "order": order, "window_s": window_s}
+    return ActivationResult(table, method, cutoff_hz if method == "paper" else None, found_trials, quality_table,
+                            cutoff, localisations, notes, params)
+
+
+def _mvc_references(mvc, *, method, band_hz, envelope_hz, order, window_s, muscles):
+    """Turn ``mvc`` into {muscle: value} or {subject: {muscle: value}} (or None)."""
+    from synergysim.recording import Recording
+
+    if mvc is None:
+        return None
+
+    def from_recording(rec):
+        if method != "standard":
+            raise InputError("mvc", "an MVC recording is for method='standard'; for the paper method give reference values")
+        used = list(rec.muscles if muscles is None else muscles)
+        rec.require_muscles(used)
+        low, high, _ = band_edges(rec.rate_hz, *band_hz)
+        envelope = linear_envelope(np.vstack([rec.channel(m) for m in used]), rec.rate_hz, band_hz=(low, high),
+                                   envelope_hz=envelope_hz, order=order)
+        peak = moving_rms(envelope, rec.rate_hz, window_s=window_s or 1.0).max(axis=1)
+        return dict(zip(used, map(float, peak)))
+
+    if isinstance(mvc, Recording):
+        return from_recording(mvc)
+    if isinstance(mvc, dict):
+        return {key: from_recording(value) if isinstance(value, Recording) else value for key, value in mvc.items()}
+    raise InputError("mvc", "expected a Recording, a dict of subject -> Recording, or reference values")

@@ -1,0 +1,124 @@
+"""Analysis of an activation table: muscle-angle correlations, sub-maximal trials, matrices for NMF."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from synergysim.errors import InputError
+
+#: The knee extensors (quadriceps) among the canonical muscles.
+QUADRICEPS = ("RF", "VL", "VM")
+#: Columns a per-trial torque table may carry, in order of preference.
+TORQUE_COLUMNS = ("knee_torque_nm", "torque_nm", "muscle_torque_nm", "counter_torque_nm")
+
+
+def _require_columns(table, columns, where="table"):
+    missing = [c for c in columns if c not in table.columns]
+    if missing:
+        raise InputError(where, f"missing column(s) {', '.join(missing)} (have {', '.join(map(str, table.columns))})")
+
+
+def muscle_angle_correlations(table: pd.DataFrame, *, value: str = "activation", method: str = "pearson",
+                              pooled: bool = True) -> pd.DataFrame:
+    """Correlation of each muscle's activation with the knee angle, per subject and pooled.
+
+    The paper's Fig. 8 (Pearson; quadriceps negative, posterior muscles weak). Each trial is one
+    observation. ``method`` "pearson" or "spearman" (scipy.stats).
+
+    Returns
+    -------
+    DataFrame with columns subject (the subject id, or "pooled"), muscle, r, p, n; r and p are NaN
+    when fewer than 3 observations or a constant column make them undefined.
+    """
+    from scipy import stats
+
+    from synergysim.errors import check_option
+
+    check_option("method", method, ("pearson", "spearman"))
+    _require_columns(table, ["subject", "muscle", "knee_angle_deg", value])
+    data = table.dropna(subset=[value, "knee_angle_deg"])
+    groups = [(str(s), g) for s, g in data.groupby(data["subject"].fillna("").astype(str), sort=True)]
+    if pooled:
+        groups.append(("pooled", data))
+    order = list(dict.fromkeys(table["muscle"]))
+    rows = []
+    for subject, group in groups:
+        for muscle in order:
+            part = group[group["muscle"] == muscle]
+            x, y = part["knee_angle_deg"].to_numpy(float), part[value].to_numpy(float)
+            r = p = np.nan
+            if len(x) >= 3 and np.ptp(x) > 0 and np.ptp(y) > 0:
+                test = stats.pearsonr(x, y) if method == "pearson" else stats.spearmanr(x, y)
+                r, p = float(test[0]), float(test[1])
+            rows.append({"subject": subject, "muscle": muscle, "r": r, "p": p, "n": int(len(x))})
+    return pd.DataFrame(rows, columns=["subject", "muscle", "r", "p", "n"])
+
+
+def trial_scores(table: pd.DataFrame, *, value: str | None = None, muscles=QUADRICEPS) -> pd.DataFrame:
+    """One score per trial: the mean of ``value`` over ``muscles`` (long activation table) or the
+    trial's torque (a table with one row per trial and a torque column)."""
+    keys = [c for c in ("recording", "subject", "knee_angle_deg", "position", "trial") if c in table.columns]
+    _require_columns(table, ["subject", "knee_angle_deg", "trial"])
+    if "muscle" in table.columns:
+        value = value or "activation"
+        _require_columns(table, [value])
+        part = table[table["muscle"].isin(muscles)]
+        if part.empty:
+            raise InputError("muscles", f"none of {', '.join(muscles)} in the table")
+        scores = part.groupby(keys, dropna=False, sort=False)[value].mean().rename("score").reset_index()
+    else:
+        if value is None:
+            value = next((c for c in TORQUE_COLUMNS if c in table.columns), None)
+            if value is None:
+                raise InputError("table", f"no muscle column and no torque column ({', '.join(TORQUE_COLUMNS)})")
+        _require_columns(table, [value])
+        scores = table[keys + [value]].rename(columns={value: "score"})
+    return scores
+
+
+def flag_submaximal(table: pd.DataFrame, *, value: str | None = None, muscles=QUADRICEPS, ratio: float = 0.8,
+                    min_trials: int = 3) -> pd.DataFrame:
+    """Flag trials well below the subject's other trials at the same angle (and position).
+
+    A trial is sub-maximal when its score (:func:`trial_scores`: mean quadriceps activation, or its
+    torque) is below ``ratio`` times the median score of the *other* trials of the same subject,
+    knee angle and position (the paper's Fig. 9: "the second 20 and 60 degree trials show below
+    average muscular activation"). Groups of fewer than ``min_trials`` trials are not judged.
+
+    Returns
+    -------
+    DataFrame: the trial keys, score, others_median, relative (score / others_median), submaximal.
+    """
+    if not 0 < ratio < 1:
+        raise InputError("ratio", f"must lie between 0 and 1, got {ratio}")
+    scores = trial_scores(table, value=value, muscles=muscles)
+    group_keys = [c for c in ("subject", "knee_angle_deg", "position") if c in scores.columns]
+    scores = scores.copy()
+    scores["others_median"] = np.nan
+    for _, group in scores.groupby(group_keys, dropna=False, sort=False):
+        if len(group) < min_trials:
+            continue
+        values = group["score"].to_numpy(float)
+        for position, index in enumerate(group.index):
+            others = np.delete(values, position)
+            scores.loc[index, "others_median"] = float(np.nanmedian(others))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        scores["relative"] = scores["score"] / scores["others_median"]
+    scores["submaximal"] = (scores["relative"] < ratio).fillna(False).astype(bool)
+    return scores.reset_index(drop=True)
+
+
+def activation_matrix(table: pd.DataFrame, *, value: str = "activation", muscles=None,
+                      index=("recording", "trial")) -> pd.DataFrame:
+    """The long table as a wide matrix: one row per trial, one column per muscle (for NMF).
+
+    Rows with any NaN (a flat channel) are dropped.
+    """
+    _require_columns(table, [*index, "muscle", value])
+    wide = table.pivot_table(index=list(index), columns="muscle", values=value, aggfunc="mean", sort=False)
+    order = list(dict.fromkeys(table["muscle"])) if muscles is None else list(muscles)
+    missing = [m for m in order if m not in wide.columns]
+    if missing:
+        raise InputError("muscles", f"not in the table: {', '.join(missing)}")
+    return wide[order].dropna()

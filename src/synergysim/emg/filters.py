@@ -1,0 +1,92 @@
+"""The standard (SENIAM-style) surface-EMG pipeline, step by step.
+
+DC offset removal, zero-lag Butterworth band-pass (20-450 Hz, 4th order), full-wave rectification,
+linear envelope (6 Hz low-pass), as recommended for surface EMG (Hermens et al. 2000, SENIAM;
+Merletti & Di Torino 1999, ISEK standards; Winter 2009, ch. 10 for the linear envelope). Filters are
+scipy.signal ``butter`` (second-order sections) applied forwards and backwards by ``sosfiltfilt``:
+zero phase lag; ``order`` is the order of the designed filter (the forward-backward pass doubles
+its attenuation).
+
+Array functions take ``(emg, rate_hz)``; :func:`envelope_recording` is the Recording wrapper, which
+records each step in ``Recording.history``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from synergysim.errors import InputError
+
+#: SENIAM surface-EMG band, Hz (Hermens et al. 2000).
+SENIAM_BAND_HZ = (20.0, 450.0)
+#: Linear-envelope low-pass, Hz (Winter 2009: 3-10 Hz for isometric work; 6 Hz common).
+ENVELOPE_CUTOFF_HZ = 6.0
+#: The upper band edge is kept below this fraction of Nyquist.
+MAX_NYQUIST_FRACTION = 0.95
+
+
+def remove_dc(emg: np.ndarray) -> np.ndarray:
+    """Subtract each channel's mean (volts in, volts out)."""
+    emg = np.asarray(emg, dtype=float)
+    return emg - emg.mean(axis=-1, keepdims=True)
+
+
+def band_edges(rate_hz: float, low_hz: float, high_hz: float) -> tuple[float, float, str]:
+    """The usable band: ``high_hz`` clipped below Nyquist, with a note saying so (else "")."""
+    nyquist = rate_hz / 2
+    note = ""
+    if high_hz >= MAX_NYQUIST_FRACTION * nyquist:
+        clipped = MAX_NYQUIST_FRACTION * nyquist
+        note = (f"band-pass upper edge {high_hz:g} Hz is not below Nyquist ({nyquist:g} Hz at "
+                f"{rate_hz:g} Hz); clipped to {clipped:g} Hz")
+        high_hz = clipped
+    if not 0 < low_hz < high_hz:
+        raise InputError("band_hz", f"impossible band {low_hz:g}-{high_hz:g} Hz at {rate_hz:g} Hz")
+    return low_hz, high_hz, note
+
+
+def bandpass(emg: np.ndarray, rate_hz: float, *, low_hz: float = 20.0, high_hz: float = 450.0,
+             order: int = 4) -> np.ndarray:
+    """Zero-lag Butterworth band-pass (volts in, volts out); the upper edge is clipped below Nyquist."""
+    from scipy.signal import butter, sosfiltfilt
+
+    low_hz, high_hz, _ = band_edges(rate_hz, low_hz, high_hz)
+    sos = butter(order, [low_hz, high_hz], btype="bandpass", fs=rate_hz, output="sos")
+    return sosfiltfilt(sos, np.asarray(emg, dtype=float), axis=-1)
+
+
+def rectify(emg: np.ndarray) -> np.ndarray:
+    """Full-wave rectification."""
+    return np.abs(emg)
+
+
+def lowpass(signal: np.ndarray, rate_hz: float, *, cutoff_hz: float = ENVELOPE_CUTOFF_HZ, order: int = 4) -> np.ndarray:
+    """Zero-lag Butterworth low-pass."""
+    from scipy.signal import butter, sosfiltfilt
+
+    if not 0 < cutoff_hz < rate_hz / 2:
+        raise InputError("envelope_hz", f"low-pass cut-off {cutoff_hz:g} Hz impossible at {rate_hz:g} Hz")
+    sos = butter(order, cutoff_hz, btype="lowpass", fs=rate_hz, output="sos")
+    return sosfiltfilt(sos, np.asarray(signal, dtype=float), axis=-1)
+
+
+def linear_envelope(emg: np.ndarray, rate_hz: float, *, band_hz: tuple[float, float] = SENIAM_BAND_HZ,
+                    envelope_hz: float = ENVELOPE_CUTOFF_HZ, order: int = 4) -> np.ndarray:
+    """The standard chain: DC removal, band-pass, rectification, low-pass. Volts (non-negative)."""
+    filtered = bandpass(remove_dc(emg), rate_hz, low_hz=band_hz[0], high_hz=band_hz[1], order=order)
+    # the low-pass can ring slightly below zero; an envelope is an amplitude
+    return np.maximum(lowpass(rectify(filtered), rate_hz, cutoff_hz=envelope_hz, order=order), 0.0)
+
+
+def envelope_recording(recording, *, band_hz: tuple[float, float] = SENIAM_BAND_HZ,
+                       envelope_hz: float = ENVELOPE_CUTOFF_HZ, order: int = 4):
+    """A copy of ``recording`` whose EMG is the linear envelope (volts); steps go in ``history``."""
+    low, high, note = band_edges(recording.rate_hz, *band_hz)
+    envelope = linear_envelope(recording.emg, recording.rate_hz, band_hz=(low, high), envelope_hz=envelope_hz, order=order)
+    steps = [
+        "DC offset removed",
+        f"band-pass {low:g}-{high:g} Hz, Butterworth order {order}, zero lag (sosfiltfilt)" + (f" [{note}]" if note else ""),
+        "full-wave rectified",
+        f"linear envelope: low-pass {envelope_hz:g} Hz, Butterworth order {order}, zero lag",
+    ]
+    return recording.with_emg(envelope, "; ".join(steps))

@@ -1,0 +1,353 @@
+"""Trial localisation: where in a recording are the contractions?
+
+The paper's method (Feldotto et al. 2022, Sec. 4.1.1 "Trial Localisation"): a spectrogram per
+muscle, summed over muscles into one *activity spectrogram*, summed over frequencies into an
+*activity curve*; time points where the curve exceeds a threshold set from the signal-to-noise
+ratio are *activity events*; K-means (k = the number of trials, 6 in the study) clusters the events
+into trials; a trial's centre is the median time of its events and its extent their span.
+
+What this implementation adds, each a keyword with the default given:
+
+- The threshold is set on a decibel scale between the noise floor (a low percentile of the curve,
+  the rest between contractions) and the activity level (a high percentile):
+  ``threshold = noise * (activity / noise) ** threshold_fraction`` (0.5: the geometric middle).
+  If the activity is less than ``min_snr_db`` above the noise, the recording holds no contraction
+  and **no trial** is returned (never ``k`` invented ones).
+- Runs of events shorter than ``min_event_run_s`` are dropped before clustering (a movement or
+  electrode artefact is short; a 5 s contraction is not).
+- **Fewer contractions than k.** Events separated by less than ``min_rest_s`` belong to one
+  *bout* of activity; K-means never gets more clusters than there are bouts, clusters whose events
+  are closer than ``min_rest_s`` are merged, and clusters shorter than ``min_trial_s`` are
+  rejected. So a recording with 3 contractions gives 3 trials even when 6 are asked for.
+- ``n_trials="auto"`` chooses k by the silhouette score of the event times (scikit-learn).
+- Trials can instead be given: :func:`trials_from_events`, :func:`trials_from_table`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from synergysim.errors import InputError
+
+#: Trials per recording in the paper's study (Feldotto et al. 2022, Sec. 3.1.1).
+PAPER_N_TRIALS = 6
+#: Contraction length in the paper's study, seconds (Sec. 3.1.1).
+PAPER_TRIAL_S = 5.0
+
+
+@dataclass(frozen=True)
+class Trial:
+    """One contraction: 1-based ``index`` and its span and centre in seconds from the start."""
+
+    index: int
+    start_s: float
+    end_s: float
+    centre_s: float
+
+    @property
+    def duration_s(self) -> float:
+        return self.end_s - self.start_s
+
+    def as_dict(self) -> dict:
+        return {"index": self.index, "start_s": self.start_s, "end_s": self.end_s, "centre_s": self.centre_s}
+
+
+@dataclass
+class Localisation:
+    """Everything :func:`locate_activity` computed (what the paper's Fig. 5 shows).
+
+    ``frequencies_hz`` (n_freq,), ``times_s`` (n_times,), ``spectrogram`` (n_freq, n_times) summed
+    over muscles (V²/Hz), ``curve`` (n_times,) the activity curve, ``threshold`` on it, ``noise``
+    and ``activity`` levels, ``snr_db``, ``events`` (bool mask over ``times_s``, after dropping
+    short runs), ``trials`` and ``notes`` (what was rejected or merged, in words).
+    """
+
+    frequencies_hz: np.ndarray
+    times_s: np.ndarray
+    spectrogram: np.ndarray
+    curve: np.ndarray
+    threshold: float
+    noise: float
+    activity: float
+    snr_db: float
+    events: np.ndarray
+    trials: list[Trial]
+    n_trials_requested: int | str
+    notes: list[str] = field(default_factory=list)
+
+
+def activity_spectrogram(
+    emg: np.ndarray,
+    rate_hz: float,
+    *,
+    window_s: float = 0.25,
+    overlap: float = 0.5,
+    band_hz: tuple[float, float] | None = (20.0, 450.0),
+):
+    """Spectrogram of each channel (scipy.signal.spectrogram), summed over channels.
+
+    Parameters
+    ----------
+    emg : ndarray, shape (n_channels, n_samples)
+        EMG in volts.
+    rate_hz : float
+        Sampling rate in Hz.
+    window_s : float, default=0.25
+        Segment length in seconds (Hann window).
+    overlap : float, default=0.5
+        Fraction of a segment shared with the next.
+    band_hz : (low, high) or None, default=(20, 450)
+        Frequencies kept, Hz: the recording bandwidth of the paper's Delsys Trigno sensors
+        (Sec. 3.1.2); the upper edge is clipped at Nyquist. None keeps every frequency.
+
+    Returns
+    -------
+    frequencies_hz (n_freq,), times_s (n_times,) segment centres, power (n_freq, n_times) in V²/Hz.
+    """
+    from scipy.signal import spectrogram
+
+    emg = np.atleast_2d(np.asarray(emg, dtype=float))
+    nperseg = max(8, int(round(window_s * rate_hz)))
+    if nperseg > emg.shape[1]:
+        raise InputError("window_s", f"a {window_s} s window is longer than the recording")
+    noverlap = min(nperseg - 1, int(round(overlap * nperseg)))
+    freqs, times, power = spectrogram(
+        emg, fs=rate_hz, window="hann", nperseg=nperseg, noverlap=noverlap, detrend="constant", axis=-1
+    )
+    power = power.sum(axis=0)
+    if band_hz is not None:
+        low, high = band_hz
+        keep = (freqs >= low) & (freqs <= min(high, rate_hz / 2))
+        freqs, power = freqs[keep], power[keep]
+    return freqs, times, power
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """(first, last) indices of each run of True in a 1-D bool mask."""
+    padded = np.concatenate([[False], mask, [False]]).astype(int)
+    edges = np.flatnonzero(np.diff(padded))
+    return [(int(a), int(b) - 1) for a, b in zip(edges[::2], edges[1::2])]
+
+
+def locate_activity(
+    emg: np.ndarray,
+    rate_hz: float,
+    *,
+    n_trials: int | str = PAPER_N_TRIALS,
+    window_s: float = 0.25,
+    overlap: float = 0.5,
+    band_hz: tuple[float, float] | None = (20.0, 450.0),
+    noise_percentile: float = 10.0,
+    activity_percentile: float = 99.0,
+    threshold_fraction: float = 0.5,
+    min_snr_db: float = 6.0,
+    min_event_run_s: float = 0.5,
+    min_rest_s: float = 1.0,
+    min_trial_s: float = 1.0,
+    max_trials: int = 20,
+    random_state: int = 0,
+    n_init: int = 10,
+) -> Localisation:
+    """Localise the contractions of one recording (array level; see the module docstring).
+
+    Parameters
+    ----------
+    emg : ndarray, shape (n_channels, n_samples)
+        EMG in volts (the muscles to sum over).
+    rate_hz : float
+        Sampling rate, Hz (no default).
+    n_trials : int or "auto", default=6
+        k of K-means (the paper's 6 contractions per recording), or "auto" to choose k by the
+        silhouette score between 2 and ``max_trials``.
+    window_s, overlap, band_hz
+        Spectrogram settings, see :func:`activity_spectrogram`.
+    noise_percentile, activity_percentile : float, default=10, 99
+        Percentiles of the activity curve taken as the noise floor and the activity level.
+    threshold_fraction : float, default=0.5
+        Where the threshold sits between them on a dB scale (0 = noise, 1 = activity).
+    min_snr_db : float, default=6
+        Below this activity-to-noise ratio (dB) the recording has no contraction: no trials.
+    min_event_run_s : float, default=0.5
+        Runs of events shorter than this (s) are artefacts and dropped.
+    min_rest_s : float, default=1.0
+        Events closer than this (s) belong to the same contraction.
+    min_trial_s : float, default=1.0
+        Clusters spanning less than this (s) are rejected.
+    random_state, n_init : int
+        K-means seed and restarts (scikit-learn ``KMeans``).
+
+    Returns
+    -------
+    Localisation
+    """
+    from sklearn.cluster import KMeans
+
+    if not (n_trials == "auto" or (isinstance(n_trials, (int, np.integer)) and n_trials >= 1)):
+        raise InputError("n_trials", f"expected a positive whole number or 'auto', got {n_trials!r}")
+    if not 0 < threshold_fraction < 1:
+        raise InputError("threshold_fraction", f"must lie between 0 and 1, got {threshold_fraction}")
+    freqs, times, power = activity_spectrogram(emg, rate_hz, window_s=window_s, overlap=overlap, band_hz=band_hz)
+    curve = power.sum(axis=0)
+    hop_s = float(times[1] - times[0]) if len(times) > 1 else window_s
+    notes: list[str] = []
+    noise = float(np.percentile(curve, noise_percentile))
+    activity = float(np.percentile(curve, activity_percentile))
+    tiny = np.finfo(float).tiny
+    snr_db = 10.0 * np.log10(max(activity, tiny) / max(noise, tiny))
+    threshold = float(np.exp(np.log(max(noise, tiny)) + threshold_fraction * (np.log(max(activity, tiny)) - np.log(max(noise, tiny)))))
+    result = Localisation(freqs, times, power, curve, threshold, noise, activity, float(snr_db),
+                          np.zeros(len(times), bool), [], n_trials, notes)
+    if not np.isfinite(snr_db) or snr_db < min_snr_db:
+        notes.append(f"no contraction: activity only {snr_db:.1f} dB above the noise floor (< {min_snr_db} dB)")
+        return result
+
+    events = curve > threshold
+    min_run = max(1, int(np.ceil(min_event_run_s / hop_s)))
+    for first, last in _runs(events):
+        if last - first + 1 < min_run:
+            events[first:last + 1] = False
+            notes.append(f"dropped a {(last - first + 1) * hop_s:.2f} s burst at {times[first]:.2f} s (shorter than {min_event_run_s} s)")
+    result.events = events
+    event_times = times[events]
+    if len(event_times) == 0:
+        notes.append("no activity lasting long enough to be a contraction")
+        return result
+
+    gaps = np.diff(event_times)
+    n_bouts = int(np.sum(gaps >= min_rest_s)) + 1
+    if n_trials == "auto":
+        k = _choose_k_by_silhouette(event_times, max_k=min(max_trials, n_bouts), random_state=random_state, n_init=n_init)
+    else:
+        k = int(n_trials)
+        if n_bouts < k:
+            notes.append(f"{n_bouts} separate bouts of activity, fewer than the {k} trials asked for: k = {n_bouts}")
+            k = n_bouts
+    if k == 1:
+        labels = np.zeros(len(event_times), int)
+    else:
+        labels = KMeans(n_clusters=k, n_init=n_init, random_state=random_state).fit_predict(event_times[:, None])
+
+    # Order clusters in time, then merge neighbours not separated by a rest.
+    clusters = sorted((event_times[labels == c] for c in np.unique(labels)), key=lambda t: t.min())
+    merged: list[np.ndarray] = [clusters[0]]
+    for cluster in clusters[1:]:
+        if cluster.min() - merged[-1].max() < min_rest_s:
+            notes.append(f"merged two clusters at {merged[-1].max():.2f} s / {cluster.min():.2f} s (no rest between)")
+            merged[-1] = np.concatenate([merged[-1], cluster])
+        else:
+            merged.append(cluster)
+    trials = []
+    half = hop_s / 2
+    duration = emg.shape[-1] / rate_hz
+    for cluster in merged:
+        start, end = max(0.0, float(cluster.min()) - half), min(duration, float(cluster.max()) + half)
+        if end - start < min_trial_s:
+            notes.append(f"rejected a {end - start:.2f} s cluster at {start:.2f} s (shorter than {min_trial_s} s)")
+            continue
+        trials.append(Trial(len(trials) + 1, start, end, float(np.median(cluster))))
+    result.trials = trials
+    return result
+
+
+def _choose_k_by_silhouette(event_times, *, max_k, random_state, n_init) -> int:
+    from sklearn.cluster import KMeans
+    from sklearn.metrics import silhouette_score
+
+    if max_k < 2 or len(event_times) < 3:
+        return 1
+    scores = {}
+    for k in range(2, min(max_k, len(event_times) - 1) + 1):
+        labels = KMeans(n_clusters=k, n_init=n_init, random_state=random_state).fit_predict(event_times[:, None])
+        scores[k] = silhouette_score(event_times[:, None], labels)
+    return max(scores, key=scores.get)
+
+
+def localise_trials(recording, *, n_trials: int | str = PAPER_N_TRIALS, muscles=None, **params) -> list[Trial]:
+    """The contractions of a :class:`~synergysim.recording.Recording` (see :func:`locate_activity`).
+
+    ``muscles`` limits the channels summed (default: all); ``params`` go to :func:`locate_activity`.
+    Returns an empty list for a recording without contraction.
+    """
+    return locate_recording_activity(recording, n_trials=n_trials, muscles=muscles, **params).trials
+
+
+def locate_recording_activity(recording, *, n_trials: int | str = PAPER_N_TRIALS, muscles=None, **params) -> Localisation:
+    """:func:`locate_activity` on a Recording, keeping all intermediate results (for the figures)."""
+    emg = _select_channels(recording, muscles)
+    try:
+        return locate_activity(emg, recording.rate_hz, n_trials=n_trials, **params)
+    except InputError as error:
+        if error.source in (None, "window_s"):
+            raise InputError(recording.source, error.reason) from None
+        raise
+
+
+def _select_channels(recording, muscles):
+    if muscles is None:
+        return recording.emg
+    recording.require_muscles(muscles)
+    return np.vstack([recording.channel(m) for m in muscles])
+
+
+def trials_from_events(events, *, name: str | None = None, end_name: str | None = None,
+                       duration_s: float | None = None, source=None) -> list[Trial]:
+    """Trials from event markers (e.g. a Spike2 event channel).
+
+    Each event named ``name`` (all events if None) starts a trial; it ends at the next event named
+    ``end_name`` if given, else ``duration_s`` seconds later (e.g. 5.0, the paper's contraction).
+    ``events`` is a list of :class:`~synergysim.recording.Event` or a Recording (its ``events``).
+    """
+    where = source if source is not None else getattr(events, "source", None)
+    events = list(getattr(events, "events", events))
+    starts = sorted(e.time_s for e in events if name is None or e.name == name)
+    if end_name is None and duration_s is None:
+        raise InputError("duration_s", "give duration_s (seconds) or end_name to know where each trial ends")
+    ends_available = sorted(e.time_s for e in events if end_name is not None and e.name == end_name)
+    if not starts:
+        raise InputError(where, f"no events{'' if name is None else f' named {name!r}'} to start trials")
+    trials = []
+    for i, start in enumerate(starts):
+        if end_name is not None:
+            later = [t for t in ends_available if t > start]
+            if not later:
+                raise InputError(where, f"trial starting at {start:g} s has no {end_name!r} event after it")
+            end = later[0]
+        else:
+            end = start + float(duration_s)
+        trials.append(Trial(i + 1, float(start), float(end), float((start + end) / 2)))
+    return trials
+
+
+def trials_from_table(table, *, source=None) -> list[Trial]:
+    """Trials from a table of times: a DataFrame, a CSV path, or (start_s, end_s) pairs.
+
+    Columns ``start_s`` and ``end_s`` (seconds), optionally ``centre_s`` (default: the middle).
+    """
+    import pandas as pd
+
+    where = source
+    if isinstance(table, (str, Path)):
+        where = table
+        try:
+            table = pd.read_csv(table)
+        except (OSError, ValueError) as error:
+            raise InputError(where, f"cannot read the trial table: {error}") from None
+    if not isinstance(table, pd.DataFrame):
+        rows = [tuple(row) for row in table]
+        if any(len(row) < 2 for row in rows):
+            raise InputError(where, "each trial needs a start and an end time")
+        table = pd.DataFrame([row[:2] for row in rows], columns=["start_s", "end_s"])
+    missing = [c for c in ("start_s", "end_s") if c not in table.columns]
+    if missing:
+        raise InputError(where, f"trial table lacks column(s) {', '.join(missing)} (have {', '.join(map(str, table.columns))})")
+    trials = []
+    for i, row in enumerate(table.sort_values("start_s").itertuples(index=False)):
+        start, end = float(row.start_s), float(row.end_s)
+        if not end > start:
+            raise InputError(where, f"trial {i + 1} ends ({end:g} s) before it starts ({start:g} s)")
+        centre = float(getattr(row, "centre_s", (start + end) / 2))
+        trials.append(Trial(i + 1, start, end, centre if np.isfinite(centre) else (start + end) / 2))
+    return trials

@@ -1,0 +1,96 @@
+"""Searches over muscle activation patterns that reproduce a knee torque (no OpenSim here).
+
+The paper's genetic algorithm (:func:`run_ga`, pymoo) with its fitness ``cos(|a_current -
+a_target|)`` and max-gene rule; CMA-ES (:func:`run_cmaes`); static optimisation
+(:func:`static_optimisation`); the whole solution space (:func:`solution_space`); natural vs
+evolved comparisons (:func:`compare_patterns`) and the paper's Figs. 10-11
+(:func:`plot_natural_vs_evolved`). All of it sees the knee through
+:class:`KneeTorqueFunction`; :func:`evolve_activations` is the one entry point.
+"""
+
+from synergysim.evolve.analytic import LinearKneeTorque
+from synergysim.evolve.compare import compare_patterns, compare_runs, cosine_similarity, pearson_r, quadriceps_share
+from synergysim.evolve.objective import (
+    DynamicRestingAngle,
+    EvolveTarget,
+    KneeTorqueFunction,
+    RestingAngleObjective,
+    StaticRestingAngle,
+    activation_dict,
+    activation_vector,
+    make_target,
+    paper_fitness,
+    reachable_torque_range,
+    rescale_max_gene,
+)
+from synergysim.evolve.result import EvolveResult
+from synergysim.evolve.search import EVALUATORS, SOLVERS, evolve_activations, evolve_many, make_evaluator
+from synergysim.evolve.space import (
+    SolutionSpace,
+    activation_ranges,
+    activation_ranges_lp,
+    locate_pattern,
+    sample_level_set,
+    solution_space,
+)
+from synergysim.evolve.static_opt import StaticOptimum, effort, static_optimisation
+
+
+def run_ga(objective, **options):
+    """The paper's GA on pymoo; see :func:`synergysim.evolve.ga.run_ga`."""
+    from synergysim.evolve.ga import run_ga as _run_ga
+
+    return _run_ga(objective, **options)
+
+
+def run_cmaes(objective, **options):
+    """CMA-ES with pycma; see :func:`synergysim.evolve.cmaes.run_cmaes`."""
+    from synergysim.evolve.cmaes import run_cmaes as _run_cmaes
+
+    return _run_cmaes(objective, **options)
+
+
+def plot_natural_vs_evolved(*args, **kwargs):
+    """The paper's Figs. 10-11; see :func:`synergysim.evolve.figures.plot_natural_vs_evolved`."""
+    from synergysim.evolve.figures import plot_natural_vs_evolved as _plot
+
+    return _plot(*args, **kwargs)
+
+
+__all__ = [
+    "EVALUATORS",
+    "SOLVERS",
+    "DynamicRestingAngle",
+    "EvolveResult",
+    "EvolveTarget",
+    "KneeTorqueFunction",
+    "LinearKneeTorque",
+    "RestingAngleObjective",
+    "SolutionSpace",
+    "StaticOptimum",
+    "StaticRestingAngle",
+    "activation_dict",
+    "activation_ranges",
+    "activation_ranges_lp",
+    "activation_vector",
+    "compare_patterns",
+    "compare_runs",
+    "cosine_similarity",
+    "effort",
+    "evolve_activations",
+    "evolve_many",
+    "locate_pattern",
+    "make_evaluator",
+    "make_target",
+    "paper_fitness",
+    "pearson_r",
+    "plot_natural_vs_evolved",
+    "quadriceps_share",
+    "reachable_torque_range",
+    "rescale_max_gene",
+    "run_cmaes",
+    "run_ga",
+    "sample_level_set",
+    "solution_space",
+    "static_optimisation",
+]

@@ -1,0 +1,152 @@
+"""The paper's genetic algorithm, on pymoo (Feldotto et al. 2022, Sec. "Genetic Algorithms to
+Compute Optimal Muscle Activation").
+
+Individuals are 7 genes (RF VL VM ST BF MG TA activations) drawn uniformly in [0, 1]; after
+creation and after variation, :class:`MaxGeneRepair` rescales each so its largest gene is 1 (the
+paper's maximal-voluntary-effort rule; ``max_gene=False`` turns it off). The fitness is the
+paper's ``cos(|a_current - a_target|)`` (see :class:`~synergysim.evolve.objective.RestingAngleObjective`).
+pymoo's GA defaults otherwise: binary tournament selection, simulated binary crossover (SBX),
+polynomial mutation (PM), elitist survival of the best ``population`` of parents and offspring.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from synergysim.evolve.objective import RestingAngleObjective, rescale_max_gene
+from synergysim.evolve.result import EvolveResult
+
+
+def _quiet_pymoo():
+    from pymoo.config import Config
+
+    Config.warnings["not_compiled"] = False  # pymoo prints this to stdout, which would break --json
+
+
+def _max_gene_repair_class():
+    from pymoo.core.repair import Repair
+
+    class MaxGeneRepair(Repair):
+        """Rescale every individual so its largest gene is 1 (the paper's rule)."""
+
+        def _do(self, problem, X, **kwargs):
+            return rescale_max_gene(X)
+
+    return MaxGeneRepair
+
+
+def MaxGeneRepair():
+    """A pymoo :class:`~pymoo.core.repair.Repair` scaling each individual's largest gene to 1."""
+    return _max_gene_repair_class()()
+
+
+def _activation_problem(objective: RestingAngleObjective):
+    from pymoo.core.problem import Problem
+
+    class ActivationProblem(Problem):
+        def __init__(self):
+            super().__init__(n_var=7, n_obj=1, xl=0.0, xu=1.0)
+
+        def _evaluate(self, X, out, *args, **kwargs):
+            values = objective.evaluate(X)
+            out["F"] = values["loss"][:, None]
+            out["fitness"] = values["fitness"]
+
+    return ActivationProblem()
+
+
+def run_ga(
+    objective: RestingAngleObjective,
+    *,
+    generations: int = 20,
+    population: int = 50,
+    seed: int = 1,
+    crossover=None,
+    mutation=None,
+    selection=None,
+) -> EvolveResult:
+    """Evolve an activation pattern for ``objective`` with pymoo's GA.
+
+    Parameters
+    ----------
+    objective : RestingAngleObjective
+        Its ``max_gene`` flag decides whether :class:`MaxGeneRepair` is applied.
+    generations : int, default=20
+        Number of generations including the initial one (the paper: "around 20").
+    population : int, default=50
+        Population size (and offspring per generation).
+    seed : int, default=1
+        Seed of pymoo's random generator; the same seed gives the same run.
+    crossover, mutation, selection : pymoo operators, optional
+        Replace pymoo's defaults (SBX, PM, binary tournament).
+
+    Returns
+    -------
+    EvolveResult
+        With ``history`` the best-so-far and mean fitness per generation.
+    """
+    from synergysim.errors import InputError
+
+    if int(generations) < 1:
+        raise InputError("--generations", f"must be at least 1, got {generations}")
+    if int(population) < 2:
+        raise InputError("--population", f"must be at least 2, got {population}")
+    _quiet_pymoo()
+    from pymoo.algorithms.soo.nonconvex.ga import GA
+    from pymoo.core.callback import Callback
+    from pymoo.optimize import minimize
+
+    options = {}
+    if crossover is not None:
+        options["crossover"] = crossover
+    if mutation is not None:
+        options["mutation"] = mutation
+    if selection is not None:
+        options["selection"] = selection
+    if objective.max_gene:
+        options["repair"] = MaxGeneRepair()
+    algorithm = GA(pop_size=int(population), eliminate_duplicates=True, **options)
+    history: list[dict] = []
+
+    class RecordFitness(Callback):
+        def notify(self, algorithm):
+            fitness = np.asarray(algorithm.pop.get("fitness"), dtype=float)
+            best = float(np.max(fitness))
+            if history:
+                best = max(best, history[-1]["best_fitness"])
+            history.append(
+                {
+                    "generation": int(algorithm.n_gen),
+                    "best_fitness": best,
+                    "mean_fitness": float(np.mean(fitness)),
+                    "n_evaluations": int(algorithm.evaluator.n_eval),
+                }
+            )
+
+    objective.n_evaluations = 0
+    minimize(
+        _activation_problem(objective),
+        algorithm,
+        ("n_gen", int(generations)),
+        seed=int(seed),
+        callback=RecordFitness(),
+        verbose=False,
+        copy_algorithm=False,
+    )
+    final = algorithm.pop.get("X")
+    best_x = np.asarray(algorithm.opt[0].X, dtype=float)
+    best = objective.evaluate(best_x[None, :])
+    objective.n_evaluations -= 1
+    return EvolveResult(
+        solver="ga",
+        target=objective.target,
+        activations=best["activations"][0],
+        knee_torque_nm=float(best["knee_torque_nm"][0]),
+        resting_angle_deg=float(best["resting_angle_deg"][0]),
+        fitness=float(best["fitness"][0]),
+        history=history,
+        population=objective.prepare(final),
+        seed=int(seed),
+        n_evaluations=int(objective.n_evaluations),
+        info={"evaluator": getattr(objective.evaluator, "name", "custom"), "max_gene": objective.max_gene, "tie_break": objective.tie_break},
+    )

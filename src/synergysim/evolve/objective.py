@@ -1,0 +1,366 @@
+"""The objective the searches work on: a knee torque function, a target, and the paper's fitness.
+
+Everything in :mod:`synergysim.evolve` sees the knee only through :class:`KneeTorqueFunction`, a
+small protocol (muscle torque and gravity moment at a knee angle, vectorised over activation
+patterns). The OpenSim-backed evaluator of :mod:`synergysim.protocol` satisfies it, and so does
+the analytic :class:`synergysim.evolve.analytic.LinearKneeTorque` the tests use.
+
+Conventions: knee flexion angle in degrees (0 = straight, positive = flexed); torque in N·m,
+knee extension positive; activations in [0, 1], 7 of them in
+:data:`synergysim.recording.CANONICAL_MUSCLES` order (RF VL VM ST BF MG TA).
+
+The counter-torque protocol (Feldotto et al. 2022, Sec. "From Muscle Activation to Simulation
+Control"): a torque opposing the muscles is raised until the knee is back at the trial's angle,
+so at equilibrium ``muscle_torque(angle) + gravity_moment(angle) - counter_torque = 0``. The
+target torque here is the muscle torque at that angle; the counter torque is
+``target_torque + gravity_moment(angle)``.
+
+The paper's fitness (Sec. "Genetic Algorithms to Compute Optimal Muscle Activation") is
+``cos(|a_current - a_target|)`` with the angles in radians: ``a_target`` the trial's knee angle,
+``a_current`` the angle at which the knee comes to rest under an individual's activations and
+the natural pattern's counter torque.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Mapping, Protocol, runtime_checkable
+
+import numpy as np
+
+from synergysim.errors import InputError
+from synergysim.recording import CANONICAL_MUSCLES, canonical_muscle_name
+
+N_MUSCLES = len(CANONICAL_MUSCLES)
+
+
+@runtime_checkable
+class KneeTorqueFunction(Protocol):
+    """What the searches need from a knee model.
+
+    ``muscle_torque(angle_deg, activations)``: knee torque of the muscles in N·m (extension
+    positive) with ``activations`` of shape ``(..., 7)`` in CANONICAL_MUSCLES order and
+    ``angle_deg`` (degrees of flexion) a scalar or an array broadcasting against
+    ``activations.shape[:-1]``; returns an array of shape ``activations.shape[:-1]``.
+
+    ``gravity_moment(angle_deg)``: knee moment of the shank and foot's weight in N·m (extension
+    positive), vectorised over ``angle_deg``.
+
+    ``angle_range_deg``: (lo, hi) degrees of flexion the knee can reach.
+    """
+
+    angle_range_deg: tuple[float, float]
+
+    def muscle_torque(self, angle_deg, activations) -> np.ndarray: ...
+
+    def gravity_moment(self, angle_deg) -> np.ndarray: ...
+
+
+def activation_vector(activations, *, source: str = "activations") -> np.ndarray:
+    """Activations as a float array of shape (7,) in CANONICAL_MUSCLES order.
+
+    ``activations`` is a mapping muscle -> value (muscle names through the alias table; muscles
+    not given are 0) or a sequence of 7 values. Raises :class:`InputError` naming ``source`` for
+    an unknown muscle, a wrong length or a value outside [0, 1].
+    """
+    if isinstance(activations, Mapping):
+        vector = np.zeros(N_MUSCLES)
+        for name, value in activations.items():
+            muscle = canonical_muscle_name(str(name))
+            if muscle is None:
+                raise InputError(source, f"unknown muscle {name!r} (expected {', '.join(CANONICAL_MUSCLES)})")
+            vector[CANONICAL_MUSCLES.index(muscle)] = float(value)
+    else:
+        vector = np.asarray(activations, dtype=float).reshape(-1)
+        if vector.shape != (N_MUSCLES,):
+            raise InputError(source, f"expected {N_MUSCLES} activations ({' '.join(CANONICAL_MUSCLES)}), got {vector.size}")
+    if not np.all(np.isfinite(vector)) or vector.min() < 0.0 or vector.max() > 1.0:
+        bad = CANONICAL_MUSCLES[int(np.argmax(~np.isfinite(vector) | (vector < 0) | (vector > 1)))]
+        raise InputError(source, f"activation of {bad} must be in [0, 1], got {vector[CANONICAL_MUSCLES.index(bad)]:g}")
+    return vector
+
+
+def activation_dict(vector) -> dict[str, float]:
+    """A (7,) activation array as ``{muscle: value}`` in CANONICAL_MUSCLES order."""
+    return {m: float(v) for m, v in zip(CANONICAL_MUSCLES, np.asarray(vector, dtype=float))}
+
+
+def rescale_max_gene(activations) -> np.ndarray:
+    """The paper's maximal-voluntary-effort rule: scale each pattern so its largest gene is 1.
+
+    Rows that are all zero become all ones (the only pattern with a gene at 1 on that ray).
+    Works on shape (7,) or (n, 7).
+    """
+    X = np.array(activations, dtype=float)
+    peak = X.max(axis=-1, keepdims=True)
+    safe = np.where(peak > 0, peak, 1.0)
+    X = np.where(peak > 0, X / safe, 1.0)
+    return np.clip(X, 0.0, 1.0)
+
+
+def reachable_torque_range(torque_function: KneeTorqueFunction, angle_deg: float) -> tuple[float, float]:
+    """The least and greatest muscle torque (N·m) any activation pattern gives at ``angle_deg``.
+
+    Each muscle's torque depends only on its own activation and grows monotonically with it (its
+    sign set by its moment arm), so the extremes are at corners of the unit cube: all extensors
+    at 1 and flexors at 0 for the maximum, and the reverse for the minimum. The corner is found by
+    probing each muscle alone, then evaluated exactly.
+    """
+    base = np.zeros(N_MUSCLES)
+    probes = np.vstack([base, np.eye(N_MUSCLES)])
+    torques = np.asarray(torque_function.muscle_torque(angle_deg, probes), dtype=float)
+    gain = torques[1:] - torques[0]
+    extensors = (gain > 0).astype(float)
+    flexors = (gain < 0).astype(float)
+    lo, hi = np.asarray(torque_function.muscle_torque(angle_deg, np.vstack([flexors, extensors])), dtype=float)
+    return float(lo), float(hi)
+
+
+def paper_fitness(resting_angle_deg, target_angle_deg) -> np.ndarray:
+    """``cos(|a_current - a_target|)`` with the angle difference in radians (1 = on target)."""
+    difference = np.radians(np.abs(np.asarray(resting_angle_deg, dtype=float) - float(target_angle_deg)))
+    return np.cos(np.minimum(difference, np.pi))
+
+
+@dataclass(frozen=True)
+class EvolveTarget:
+    """What an evolved pattern must reproduce.
+
+    Attributes
+    ----------
+    angle_deg : float
+        The trial's knee flexion angle (degrees), the GA's target angle.
+    target_torque_nm : float
+        Muscle torque to reproduce at ``angle_deg`` (N·m, extension positive).
+    gravity_moment_nm : float
+        Gravity moment at ``angle_deg`` (N·m, extension positive).
+    counter_torque_nm : float
+        The counter torque that holds the knee at ``angle_deg`` against ``target_torque_nm``:
+        ``target_torque_nm + gravity_moment_nm`` (N·m, applied in flexion).
+    reachable_torque_nm : (float, float)
+        Least and greatest muscle torque any pattern gives at this angle.
+    natural : ndarray of shape (7,) or None
+        The natural (EMG-derived) pattern the target came from, if any.
+    """
+
+    angle_deg: float
+    target_torque_nm: float
+    gravity_moment_nm: float
+    counter_torque_nm: float
+    reachable_torque_nm: tuple[float, float]
+    natural: np.ndarray | None = None
+
+
+def make_target(
+    torque_function: KneeTorqueFunction,
+    *,
+    angle_deg: float,
+    target_torque_nm: float | None = None,
+    natural_activations=None,
+) -> EvolveTarget:
+    """The target for a trial: from a torque, or from the natural pattern's own torque.
+
+    Exactly one of ``target_torque_nm`` and ``natural_activations`` gives the torque; giving
+    both uses the torque and keeps the pattern for comparison. Raises :class:`InputError`
+    (option ``--angle`` / ``--target-torque``) if the angle is outside the knee's range or no
+    pattern can produce the torque, stating the reachable range.
+    """
+    lo_angle, hi_angle = (float(v) for v in torque_function.angle_range_deg)
+    angle_deg = float(angle_deg)
+    if not np.isfinite(angle_deg) or not lo_angle <= angle_deg <= hi_angle:
+        raise InputError("--angle", f"knee angle {angle_deg:g} deg is outside the model's range {lo_angle:g} to {hi_angle:g} deg")
+    natural = None if natural_activations is None else activation_vector(natural_activations, source="--activations")
+    if target_torque_nm is None:
+        if natural is None:
+            raise InputError("--target-torque", "give a target torque or the natural activations it comes from")
+        target_torque_nm = float(np.asarray(torque_function.muscle_torque(angle_deg, natural[None, :]))[0])
+    target_torque_nm = float(target_torque_nm)
+    lo, hi = reachable_torque_range(torque_function, angle_deg)
+    if not np.isfinite(target_torque_nm) or not lo <= target_torque_nm <= hi:
+        raise InputError(
+            "--target-torque",
+            f"no activation pattern produces {target_torque_nm:g} N·m at {angle_deg:g} deg; "
+            f"the reachable range is {lo:.1f} to {hi:.1f} N·m",
+        )
+    gravity = float(np.asarray(torque_function.gravity_moment(angle_deg)))
+    return EvolveTarget(
+        angle_deg=angle_deg,
+        target_torque_nm=target_torque_nm,
+        gravity_moment_nm=gravity,
+        counter_torque_nm=target_torque_nm + gravity,
+        reachable_torque_nm=(lo, hi),
+        natural=natural,
+    )
+
+
+class StaticRestingAngle:
+    """Resting knee angle from the static torque balance (fast, exact at equilibrium).
+
+    The net extension torque on the knee is ``N(angle) = muscle_torque(angle, a) +
+    gravity_moment(angle) - counter_torque``. Released at ``start_angle_deg``, the knee extends
+    while ``N > 0`` and flexes while ``N < 0``; quasi-statically it stops at the first zero of N
+    it meets in that direction, which is a stable one (N changes sign against the motion), or at
+    the end of the range if there is none. Zeros are bracketed on a grid of ``step_deg`` and
+    refined by bisection to ``tolerance_deg``, vectorised over a population.
+
+    Parameters
+    ----------
+    torque_function : KneeTorqueFunction
+    step_deg : float, default=1.0
+        Grid step for bracketing zeros (degrees); zeros closer together than this may be missed.
+    tolerance_deg : float, default=1e-4
+        Bisection tolerance (degrees).
+    """
+
+    name = "static"
+
+    def __init__(self, torque_function: KneeTorqueFunction, *, step_deg: float = 1.0, tolerance_deg: float = 1e-4):
+        self.torque_function = torque_function
+        self.step_deg = float(step_deg)
+        self.tolerance_deg = float(tolerance_deg)
+        lo, hi = (float(v) for v in torque_function.angle_range_deg)
+        self.angle_range_deg = (lo, hi)
+        n = max(2, int(np.ceil((hi - lo) / self.step_deg)) + 1)
+        self._grid = np.linspace(lo, hi, n)
+        self._gravity_grid = np.asarray(torque_function.gravity_moment(self._grid), dtype=float)
+
+    def net_torque(self, angle_deg, activations, counter_torque_nm) -> np.ndarray:
+        """``muscle_torque + gravity_moment - counter_torque`` (N·m) at ``angle_deg`` for each pattern."""
+        muscle = np.asarray(self.torque_function.muscle_torque(angle_deg, activations), dtype=float)
+        gravity = np.asarray(self.torque_function.gravity_moment(angle_deg), dtype=float)
+        return muscle + gravity - counter_torque_nm
+
+    def __call__(self, activations, *, start_angle_deg: float, counter_torque_nm: float) -> np.ndarray:
+        """Resting angles (degrees) of patterns ``activations`` (n, 7) released at ``start_angle_deg``."""
+        A = np.atleast_2d(np.asarray(activations, dtype=float))
+        n = A.shape[0]
+        lo, hi = self.angle_range_deg
+        start = float(start_angle_deg)
+        net_start = self.net_torque(np.full(n, start), A, counter_torque_nm)
+        # net torque on the grid, one vectorised call per grid angle
+        grid = self._grid
+        net_grid = np.empty((grid.size, n))
+        for j, angle in enumerate(grid):
+            net_grid[j] = np.asarray(self.torque_function.muscle_torque(float(angle), A)) + self._gravity_grid[j] - counter_torque_nm
+        resting = np.full(n, start)
+        bracket_lo = np.full(n, np.nan)
+        bracket_hi = np.full(n, np.nan)
+
+        extending = net_start > 0
+        if extending.any():
+            below = np.flatnonzero(grid < start)[::-1]  # grid angles met while extending, nearest first
+            resting[extending] = lo
+            if below.size:
+                values = net_grid[below][:, extending]  # (k, m)
+                hit = values <= 0
+                found = hit.any(axis=0)
+                first = np.argmax(hit, axis=0)
+                idx = np.flatnonzero(extending)
+                for col, (ok, k) in enumerate(zip(found, first)):
+                    if ok:
+                        i = idx[col]
+                        bracket_lo[i] = grid[below[k]]
+                        bracket_hi[i] = grid[below[k - 1]] if k > 0 else start
+        flexing = net_start < 0
+        if flexing.any():
+            above = np.flatnonzero(grid > start)
+            resting[flexing] = hi
+            if above.size:
+                values = net_grid[above][:, flexing]
+                hit = values >= 0
+                found = hit.any(axis=0)
+                first = np.argmax(hit, axis=0)
+                idx = np.flatnonzero(flexing)
+                for col, (ok, k) in enumerate(zip(found, first)):
+                    if ok:
+                        i = idx[col]
+                        bracket_hi[i] = grid[above[k]]
+                        bracket_lo[i] = grid[above[k - 1]] if k > 0 else start
+        todo = np.flatnonzero(np.isfinite(bracket_lo))
+        if todo.size:
+            resting[todo] = self._bisect(A[todo], bracket_lo[todo], bracket_hi[todo], counter_torque_nm)
+        return resting
+
+    def _bisect(self, A, lo, hi, counter_torque_nm):
+        # invariant: the zero lies in [lo, hi]; the sign of N at lo is kept to choose the half
+        net_lo = self.net_torque(lo, A, counter_torque_nm)
+        for _ in range(int(np.ceil(np.log2(max(np.max(hi - lo), 1e-12) / self.tolerance_deg))) + 1):
+            mid = 0.5 * (lo + hi)
+            net_mid = self.net_torque(mid, A, counter_torque_nm)
+            same = np.sign(net_mid) == np.sign(net_lo)
+            lo = np.where(same, mid, lo)
+            net_lo = np.where(same, net_mid, net_lo)
+            hi = np.where(same, hi, mid)
+        return 0.5 * (lo + hi)
+
+
+class DynamicRestingAngle:
+    """Resting knee angle from a forward simulation with the knee free (slow; for validation).
+
+    ``release(start_angle_deg, activations (7,), counter_torque_nm) -> final angle (deg)`` runs the
+    simulation until the knee settles (the paper waits "a couple of seconds",
+    Sec. "Comparison of EMG derived and GA generated Muscle Activation"); each pattern is one run.
+    """
+
+    name = "dynamic"
+
+    def __init__(self, release: Callable[[float, np.ndarray, float], float]):
+        self.release = release
+
+    def __call__(self, activations, *, start_angle_deg: float, counter_torque_nm: float) -> np.ndarray:
+        A = np.atleast_2d(np.asarray(activations, dtype=float))
+        return np.array([float(self.release(float(start_angle_deg), a, float(counter_torque_nm))) for a in A])
+
+
+class RestingAngleObjective:
+    """The paper's fitness for a population, as a loss for minimisers.
+
+    ``evaluate(X)`` returns per pattern: ``fitness`` (paper's cos(|a_current - a_target|)),
+    ``resting_angle_deg``, ``knee_torque_nm`` (muscle torque at the target angle) and ``loss``.
+
+    ``loss = 1 - fitness + tie_break * |knee_torque - target| / max(|target|, 1 N·m)``. The
+    tie-break term is documented because it departs from the paper: every pattern whose knee runs
+    to the same end of the range has the same angle fitness (a plateau, common where the torque
+    balance is unstable, e.g. past the peak of the torque-angle curve), and the small residual-torque
+    term orders them by how far they are from balancing at the target angle. With the default
+    1e-6 it is below the fitness difference of 0.01 degree, so it only breaks ties. Set 0 for the
+    paper's fitness alone.
+
+    Parameters
+    ----------
+    torque_function : KneeTorqueFunction
+    target : EvolveTarget
+    evaluator : StaticRestingAngle or DynamicRestingAngle
+    max_gene : bool, default=True
+        Rescale each pattern so its largest gene is 1 before evaluating (the paper's rule).
+    tie_break : float, default=1e-6
+    """
+
+    def __init__(self, torque_function: KneeTorqueFunction, target: EvolveTarget, evaluator, *, max_gene: bool = True, tie_break: float = 1e-6):
+        self.torque_function = torque_function
+        self.target = target
+        self.evaluator = evaluator
+        self.max_gene = bool(max_gene)
+        self.tie_break = float(tie_break)
+        self.n_evaluations = 0
+
+    def prepare(self, X) -> np.ndarray:
+        """Patterns as evaluated: clipped to [0, 1] and rescaled if ``max_gene``."""
+        X = np.clip(np.atleast_2d(np.asarray(X, dtype=float)), 0.0, 1.0)
+        return rescale_max_gene(X) if self.max_gene else X
+
+    def evaluate(self, X) -> dict[str, np.ndarray]:
+        A = self.prepare(X)
+        self.n_evaluations += A.shape[0]
+        t = self.target
+        resting = np.asarray(self.evaluator(A, start_angle_deg=t.angle_deg, counter_torque_nm=t.counter_torque_nm), dtype=float)
+        torque = np.asarray(self.torque_function.muscle_torque(t.angle_deg, A), dtype=float)
+        fitness = paper_fitness(resting, t.angle_deg)
+        residual = np.abs(torque - t.target_torque_nm) / max(abs(t.target_torque_nm), 1.0)
+        return {
+            "activations": A,
+            "fitness": fitness,
+            "resting_angle_deg": resting,
+            "knee_torque_nm": torque,
+            "loss": 1.0 - fitness + self.tie_break * residual,
+        }

@@ -1,0 +1,76 @@
+"""The result every search returns."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from synergysim.evolve.objective import EvolveTarget, activation_dict
+
+
+@dataclass
+class EvolveResult:
+    """One search's answer for one target.
+
+    Attributes
+    ----------
+    solver : str
+        ``ga``, ``cmaes``, ``static-opt`` or ``space``.
+    target : EvolveTarget
+    activations : ndarray of shape (7,)
+        The best pattern (CANONICAL_MUSCLES order, in [0, 1]).
+    knee_torque_nm : float
+        Its muscle torque at the target angle (N·m, extension positive).
+    resting_angle_deg : float
+        Where the knee rests under it and the target's counter torque (degrees of flexion).
+    fitness : float
+        The paper's fitness of that resting angle (1 = on target).
+    history : list of dict
+        Per generation (ga, cmaes): ``generation`` (1-based), ``best_fitness`` (best so far),
+        ``mean_fitness`` (this generation), ``n_evaluations`` (cumulative).
+    population : ndarray of shape (n, 7) or None
+        The final population (patterns as evaluated).
+    seed : int or None
+    n_evaluations : int
+    info : dict
+        Solver-specific extras (e.g. ``effort`` for static-opt, the solution space for space).
+    """
+
+    solver: str
+    target: EvolveTarget
+    activations: np.ndarray
+    knee_torque_nm: float
+    resting_angle_deg: float
+    fitness: float
+    history: list[dict] = field(default_factory=list)
+    population: np.ndarray | None = None
+    seed: int | None = None
+    n_evaluations: int = 0
+    info: dict = field(default_factory=dict)
+
+    @property
+    def torque_error(self) -> float:
+        """Relative torque error ``|torque - target| / |target|``."""
+        return abs(self.knee_torque_nm - self.target.target_torque_nm) / max(abs(self.target.target_torque_nm), 1e-12)
+
+    def best_fitness_by_generation(self) -> np.ndarray:
+        return np.array([h["best_fitness"] for h in self.history])
+
+    def to_dict(self) -> dict:
+        """Plain JSON-able values (the CLI's ``best`` and ``history``)."""
+        return {
+            "solver": self.solver,
+            "seed": self.seed,
+            "best": {
+                "activations": activation_dict(self.activations),
+                "knee_torque_nm": float(self.knee_torque_nm),
+                "resting_angle_deg": float(self.resting_angle_deg),
+                "fitness": float(self.fitness),
+                "effort_sum_squares": float(np.sum(np.square(self.activations))),
+                "torque_error": float(self.torque_error),
+            },
+            "history": [float(h["best_fitness"]) for h in self.history],
+            "history_detail": [dict(h) for h in self.history],
+            "n_evaluations": int(self.n_evaluations),
+        }

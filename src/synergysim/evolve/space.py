@@ -1,0 +1,372 @@
+"""The whole space of activation patterns that produce one knee torque at one angle.
+
+For a target torque T* at a knee angle, the level set ``L = {a in [0, 1]^7 : muscle_torque(a) = T*}``
+holds every pattern the GA could find. This module reports
+
+- the range each muscle's activation takes over L (:func:`activation_ranges`), with or without the
+  paper's rule that the largest activation is 1 (then the patterns are those of L with some
+  ``a_k = 1``, the union over k of the faces of the cube);
+- a sample of L (:func:`sample_level_set`): hit-and-run (Smith 1984, Oper Res 32:1296) along
+  chords of the cube inside the tangent plane of L, each step projected back onto L by Newton
+  steps along the torque gradient, and every sample checked to reproduce T* within 1%. For a
+  torque linear in the activations (a flat L) this is exact hit-and-run, uniform on L; for the
+  Hill-muscle model, whose torque is close to linear in activation at a fixed angle, it is
+  approximately uniform;
+- where a given (natural) pattern lies in that space (:func:`locate_pattern`).
+
+The ranges rely on each muscle's knee torque growing monotonically with its own activation (sign
+from its moment arm), true of Hill-type muscles at a fixed joint angle: with muscle i at value v,
+the others can give any torque between two corners of the cube, so the feasible v form an
+interval whose ends are roots of one-dimensional monotone functions (:func:`scipy.optimize.brentq`).
+For a linear torque they equal the linear programs' answers (:func:`activation_ranges_lp`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from synergysim.evolve.objective import N_MUSCLES, KneeTorqueFunction, activation_dict
+from synergysim.evolve.static_opt import StaticOptimum, static_optimisation
+from synergysim.recording import CANONICAL_MUSCLES
+
+
+def muscle_gains(torque_function: KneeTorqueFunction, angle_deg: float) -> np.ndarray:
+    """Torque change (N·m) from activation 0 to 1 of each muscle alone, shape (7,)."""
+    probes = np.vstack([np.zeros(N_MUSCLES), np.eye(N_MUSCLES)])
+    torques = np.asarray(torque_function.muscle_torque(float(angle_deg), probes), dtype=float)
+    gains = torques[1:] - torques[0]
+    gains[np.abs(gains) < 1e-9 * max(np.max(np.abs(gains)), 1.0)] = 0.0
+    return gains
+
+
+def _feasible_interval(torque, i, gains, fixed, target, tol):
+    """Interval of a_i over {T(a) = target} with muscles in ``fixed`` held, others free; or None."""
+    from scipy.optimize import brentq
+
+    free = np.ones(N_MUSCLES, dtype=bool)
+    free[i] = False
+    for k in fixed:
+        free[k] = False
+    up = np.zeros(N_MUSCLES)
+    down = np.zeros(N_MUSCLES)
+    up[free & (gains > 0)] = 1.0
+    down[free & (gains < 0)] = 1.0
+    for k, value in fixed.items():
+        up[k] = down[k] = value
+
+    def t_up(v):
+        a = up.copy()
+        a[i] = v
+        return torque(a) - target
+
+    def t_down(v):
+        a = down.copy()
+        a[i] = v
+        return torque(a) - target
+
+    if gains[i] == 0.0:
+        return (0.0, 1.0) if t_down(0.0) <= tol and t_up(0.0) >= -tol else None
+    increasing = gains[i] > 0
+    # v feasible iff t_down(v) <= 0 <= t_up(v); both move with v in the direction of the gain
+    if increasing:
+        if t_up(1.0) < -tol or t_down(0.0) > tol:
+            return None
+        lo = 0.0 if t_up(0.0) >= 0 else brentq(t_up, 0.0, 1.0, xtol=1e-10)
+        hi = 1.0 if t_down(1.0) <= 0 else brentq(t_down, 0.0, 1.0, xtol=1e-10)
+    else:
+        if t_up(0.0) < -tol or t_down(1.0) > tol:
+            return None
+        hi = 1.0 if t_up(1.0) >= 0 else brentq(t_up, 0.0, 1.0, xtol=1e-10)
+        lo = 0.0 if t_down(0.0) <= 0 else brentq(t_down, 0.0, 1.0, xtol=1e-10)
+    return (lo, hi) if lo <= hi + 1e-9 else None
+
+
+def activation_ranges(
+    torque_function: KneeTorqueFunction,
+    *,
+    angle_deg: float,
+    target_torque_nm: float,
+    max_gene: bool = False,
+) -> np.ndarray:
+    """Least and greatest activation of each muscle over all patterns giving the torque.
+
+    Parameters
+    ----------
+    angle_deg : float
+        Knee flexion (degrees).
+    target_torque_nm : float
+        Muscle torque (N·m, extension positive).
+    max_gene : bool, default=False
+        Only patterns whose largest activation is 1 (the paper's rule). The answer is then the
+        hull of the union over the faces ``a_k = 1``.
+
+    Returns
+    -------
+    ndarray of shape (7, 2)
+        ``[lo, hi]`` per muscle in CANONICAL_MUSCLES order; NaN where no pattern exists.
+    """
+    angle = float(angle_deg)
+    target = float(target_torque_nm)
+    tol = 1e-9 * max(abs(target), 1.0)
+
+    def torque(a):
+        return float(np.asarray(torque_function.muscle_torque(angle, a[None, :]))[0])
+
+    gains = muscle_gains(torque_function, angle)
+    ranges = np.full((N_MUSCLES, 2), np.nan)
+    for i in range(N_MUSCLES):
+        intervals = []
+        if max_gene:
+            for k in range(N_MUSCLES):
+                if k == i:
+                    # the face a_i = 1 contributes the single value 1 if it meets L
+                    whole = _feasible_interval(torque, i, gains, {}, target, tol)
+                    if whole is not None and whole[1] >= 1.0 - 1e-9:
+                        intervals.append((1.0, 1.0))
+                    continue
+                found = _feasible_interval(torque, i, gains, {k: 1.0}, target, tol)
+                if found is not None:
+                    intervals.append(found)
+        else:
+            found = _feasible_interval(torque, i, gains, {}, target, tol)
+            if found is not None:
+                intervals.append(found)
+        if intervals:
+            ranges[i] = [min(lo for lo, _ in intervals), max(hi for _, hi in intervals)]
+    return ranges
+
+
+def activation_ranges_lp(weights, *, target_torque_nm: float) -> np.ndarray:
+    """Per-muscle ranges over ``{a in [0,1]^7 : weights . a = target}`` by linear programs.
+
+    For a torque linear in activations (``weights`` in N·m per unit activation); 14 calls of
+    :func:`scipy.optimize.linprog` (HiGHS). Returns (7, 2), NaN rows if infeasible.
+    """
+    from scipy.optimize import linprog
+
+    w = np.asarray(weights, dtype=float)[None, :]
+    ranges = np.full((N_MUSCLES, 2), np.nan)
+    for i in range(N_MUSCLES):
+        for column, sense in ((0, 1.0), (1, -1.0)):
+            c = np.zeros(N_MUSCLES)
+            c[i] = sense
+            result = linprog(c, A_eq=w, b_eq=[float(target_torque_nm)], bounds=[(0, 1)] * N_MUSCLES, method="highs")
+            if result.status == 0:
+                ranges[i, column] = result.x[i]
+    return ranges
+
+
+def _batched_gradient(torque_function, angle, X, step=1e-5):
+    # X (m, 7) -> (m, 7) central differences (one-sided at the bounds)
+    m = X.shape[0]
+    eye = np.eye(N_MUSCLES) * step
+    up = np.clip(X[:, None, :] + eye, 0.0, 1.0)
+    down = np.clip(X[:, None, :] - eye, 0.0, 1.0)
+    both = np.concatenate([up, down], axis=1).reshape(-1, N_MUSCLES)
+    torques = np.asarray(torque_function.muscle_torque(angle, both), dtype=float).reshape(m, 2 * N_MUSCLES)
+    width = np.einsum("mii->mi", up - down)
+    return (torques[:, :N_MUSCLES] - torques[:, N_MUSCLES:]) / np.where(width > 0, width, 1.0)
+
+
+def _interior_start(torque_function, angle, target, gains, n_chains, rng):
+    """Points of L away from the cube's faces.
+
+    Random points of the cube are moved along the straight line to the corner of greatest torque
+    (if their torque is below the target) or of least torque (if above) until the torque equals
+    the target; along such a line every muscle's torque moves the same way, so the torque is
+    monotone and vectorised bisection finds the crossing.
+    """
+    X = rng.uniform(0.05, 0.95, size=(n_chains, N_MUSCLES))
+    c_hi = (gains > 0).astype(float)
+    c_lo = (gains < 0).astype(float)
+    torque0 = np.asarray(torque_function.muscle_torque(angle, X), dtype=float)
+    corner = np.where((torque0 < target)[:, None], c_hi, c_lo)
+    corner[:, gains == 0] = X[:, gains == 0]  # muscles with no knee torque keep their random value
+    lo = np.zeros(n_chains)
+    hi = np.ones(n_chains)
+    below = torque0 < target
+    for _ in range(50):
+        mid = 0.5 * (lo + hi)
+        t_mid = np.asarray(torque_function.muscle_torque(angle, X + mid[:, None] * (corner - X)), dtype=float)
+        not_yet = np.where(below, t_mid < target, t_mid > target)
+        lo = np.where(not_yet, mid, lo)
+        hi = np.where(not_yet, hi, mid)
+    s = 0.5 * (lo + hi)
+    return X + s[:, None] * (corner - X)
+
+
+def _project(torque_function, angle, X, target, iterations=6):
+    for _ in range(iterations):
+        residual = np.asarray(torque_function.muscle_torque(angle, X), dtype=float) - target
+        g = _batched_gradient(torque_function, angle, X)
+        X = X - (residual / np.maximum(np.sum(g * g, axis=1), 1e-12))[:, None] * g
+        if np.max(np.abs(residual)) < 1e-9 * max(abs(target), 1.0):
+            break
+    return X
+
+
+def sample_level_set(
+    torque_function: KneeTorqueFunction,
+    *,
+    angle_deg: float,
+    target_torque_nm: float,
+    n_samples: int = 500,
+    seed: int = 0,
+    n_chains: int = 20,
+    burn_in: int = 50,
+    thin: int = 5,
+    tolerance: float = 0.01,
+) -> np.ndarray:
+    """Patterns spread over the torque's level set by hit-and-run (see the module docstring).
+
+    Parameters
+    ----------
+    n_samples : int, default=500
+    seed : int, default=0
+    n_chains : int, default=20
+        Independent chains advanced together (one vectorised torque call per step).
+    burn_in, thin : int
+        Steps discarded at the start of each chain, and steps between kept samples.
+    tolerance : float, default=0.01
+        Every returned sample reproduces the target within this relative tolerance (checked by
+        the torque function); a step whose projection misses it is rejected.
+
+    Returns
+    -------
+    ndarray of shape (n_samples, 7)
+    """
+    angle = float(angle_deg)
+    target = float(target_torque_nm)
+    rng = np.random.default_rng(int(seed))
+    gains = muscle_gains(torque_function, angle)
+    X = _project(torque_function, angle, _interior_start(torque_function, angle, target, gains, n_chains, rng), target)
+    X = np.clip(X, 0.0, 1.0)
+    scale = max(abs(target), 1.0)
+    kept = []
+    steps_needed = burn_in + thin * int(np.ceil(n_samples / n_chains))
+    for step in range(steps_needed):
+        g = _batched_gradient(torque_function, angle, X)
+        # a random direction, or (every other chain, alternating) a random muscle's axis, in the
+        # tangent plane: the axes let muscles of small or no torque mix across their whole range
+        d = rng.standard_normal(X.shape)
+        axis_move = (np.arange(len(X)) + step) % 2 == 0
+        d[axis_move] = np.eye(N_MUSCLES)[rng.integers(0, N_MUSCLES, size=int(axis_move.sum()))]
+        d -= (np.sum(d * g, axis=1) / np.maximum(np.sum(g * g, axis=1), 1e-12))[:, None] * g
+        d /= np.maximum(np.linalg.norm(d, axis=1), 1e-12)[:, None]
+        # chord of the cube through X along d
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t_a = np.where(d != 0, (0.0 - X) / d, -np.inf)
+            t_b = np.where(d != 0, (1.0 - X) / d, np.inf)
+        t_min = np.max(np.minimum(t_a, t_b), axis=1)
+        t_max = np.min(np.maximum(t_a, t_b), axis=1)
+        t = rng.uniform(t_min, np.maximum(t_max, t_min))
+        Y = _project(torque_function, angle, X + t[:, None] * d, target, iterations=3)
+        torque_y = np.asarray(torque_function.muscle_torque(angle, np.clip(Y, 0, 1)), dtype=float)
+        ok = np.all((Y >= -1e-9) & (Y <= 1 + 1e-9), axis=1) & (np.abs(torque_y - target) <= tolerance * scale * 0.5)
+        X = np.where(ok[:, None], np.clip(Y, 0.0, 1.0), X)
+        if step >= burn_in and (step - burn_in) % thin == thin - 1:
+            kept.append(X.copy())
+    samples = np.concatenate(kept, axis=0)[: int(n_samples)]
+    torques = np.asarray(torque_function.muscle_torque(angle, samples), dtype=float)
+    good = np.abs(torques - target) <= tolerance * scale
+    return samples[good]
+
+
+def locate_pattern(pattern, *, samples, ranges, minimum_effort=None) -> dict:
+    """Where ``pattern`` (7,) lies in a solution space.
+
+    Returns a dict: ``within_ranges`` (per muscle, bool), ``all_within_ranges``,
+    ``distance_to_nearest_sample`` (Euclidean, activation units), ``nearest_sample`` (muscle ->
+    value), ``distance_to_minimum_effort``, ``percentile`` (per muscle, % of samples below the
+    pattern's value).
+    """
+    a = np.asarray(pattern, dtype=float)
+    ranges = np.asarray(ranges, dtype=float)
+    within = (a >= ranges[:, 0] - 1e-6) & (a <= ranges[:, 1] + 1e-6)
+    out = {
+        "within_ranges": {m: bool(w) for m, w in zip(CANONICAL_MUSCLES, within)},
+        "all_within_ranges": bool(np.all(within)),
+    }
+    if samples is not None and len(samples):
+        distances = np.linalg.norm(np.asarray(samples) - a, axis=1)
+        nearest = int(np.argmin(distances))
+        out["distance_to_nearest_sample"] = float(distances[nearest])
+        out["nearest_sample"] = activation_dict(samples[nearest])
+        out["percentile"] = {m: float(100.0 * np.mean(samples[:, j] < a[j])) for j, m in enumerate(CANONICAL_MUSCLES)}
+    if minimum_effort is not None:
+        out["distance_to_minimum_effort"] = float(np.linalg.norm(np.asarray(minimum_effort) - a))
+    return out
+
+
+@dataclass
+class SolutionSpace:
+    """The level set of one target torque: ranges, a sample, the minimum-effort pattern.
+
+    ``ranges`` and ``ranges_max_gene`` are (7, 2) ``[lo, hi]`` per muscle without and with the
+    largest-activation-is-1 rule; ``samples`` (n, 7) and their ``sample_torques_nm``;
+    ``minimum_effort`` the static-optimisation optimum (sum a^2); ``natural`` where the natural
+    pattern lies (see :func:`locate_pattern`), if one was given.
+    """
+
+    angle_deg: float
+    target_torque_nm: float
+    ranges: np.ndarray
+    ranges_max_gene: np.ndarray
+    samples: np.ndarray
+    sample_torques_nm: np.ndarray
+    minimum_effort: StaticOptimum
+    natural: dict | None = None
+    info: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        def table(r):
+            return {m: [float(lo), float(hi)] for m, (lo, hi) in zip(CANONICAL_MUSCLES, r)}
+
+        errors = np.abs(self.sample_torques_nm - self.target_torque_nm) / max(abs(self.target_torque_nm), 1.0)
+        return {
+            "ranges": table(self.ranges),
+            "ranges_max_gene": table(self.ranges_max_gene),
+            "n_samples": int(len(self.samples)),
+            "sample_mean": activation_dict(self.samples.mean(axis=0)) if len(self.samples) else None,
+            "sample_max_torque_error": float(errors.max()) if len(errors) else None,
+            "minimum_effort": {
+                "activations": activation_dict(self.minimum_effort.activations),
+                "effort_sum_squares": float(self.minimum_effort.effort),
+                "knee_torque_nm": float(self.minimum_effort.knee_torque_nm),
+            },
+            "natural": self.natural,
+        }
+
+
+def solution_space(
+    torque_function: KneeTorqueFunction,
+    *,
+    angle_deg: float,
+    target_torque_nm: float,
+    natural=None,
+    n_samples: int = 500,
+    seed: int = 0,
+) -> SolutionSpace:
+    """Ranges (with and without the max-gene rule), a hit-and-run sample, the minimum-effort
+    pattern, and where ``natural`` (7,) lies, for one target torque (N·m) at ``angle_deg``."""
+    ranges = activation_ranges(torque_function, angle_deg=angle_deg, target_torque_nm=target_torque_nm)
+    ranges_max_gene = activation_ranges(torque_function, angle_deg=angle_deg, target_torque_nm=target_torque_nm, max_gene=True)
+    samples = sample_level_set(torque_function, angle_deg=angle_deg, target_torque_nm=target_torque_nm, n_samples=n_samples, seed=seed)
+    torques = np.asarray(torque_function.muscle_torque(float(angle_deg), samples), dtype=float) if len(samples) else np.zeros(0)
+    optimum = static_optimisation(torque_function, angle_deg=angle_deg, target_torque_nm=target_torque_nm)
+    located = None
+    if natural is not None:
+        located = locate_pattern(natural, samples=samples, ranges=ranges, minimum_effort=optimum.activations)
+    return SolutionSpace(
+        angle_deg=float(angle_deg),
+        target_torque_nm=float(target_torque_nm),
+        ranges=ranges,
+        ranges_max_gene=ranges_max_gene,
+        samples=samples,
+        sample_torques_nm=torques,
+        minimum_effort=optimum,
+        natural=located,
+        info={"seed": int(seed), "method": "hit-and-run on the torque level set"},
+    )

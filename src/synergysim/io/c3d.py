@@ -1,0 +1,124 @@
+"""Reader for the analog channels of C3D files, through ``ezc3d``.
+
+EMG channels are the analog channels whose ``ANALOG:LABELS`` are muscle names (or ``mapping``);
+knee angle / torque / force analog channels become aux signals (at the analog rate). Units come
+from ``ANALOG:UNITS``; ezc3d returns the analog values already scaled (``ANALOG:SCALE``,
+``GEN_SCALE``, ``OFFSET``). Marker (point) data are not read. ``EVENT:TIMES`` (minutes, seconds)
+/ ``LABELS`` / ``CONTEXTS`` become events named ``"<context> <label>"``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from synergysim.errors import InputError
+from synergysim.io._common import (
+    aux_to_convention, check_file, finish_recording, is_voltage_unit, make_aux, resolve_channels,
+    volts_per_unit, volts_per_unit_option,
+)
+from synergysim.recording import Event
+
+FORMAT = "c3d"
+
+
+def looks_like(head: bytes) -> bool:
+    """Byte 2 of every C3D file is 0x50 (the header's key); byte 1 points to the parameter block."""
+    return len(head) >= 512 and head[1] == 0x50 and head[0] >= 2
+
+
+def _value(parameters, group, name, default=None):
+    try:
+        return parameters[group][name]["value"]
+    except (KeyError, TypeError):
+        return default
+
+
+def read_c3d(path, *, mapping=None, unit=None, unknown_channels="error", required_muscles=None,
+             torque_nm_per_unit=None, force_n_per_unit=None, knee_angle_convention="flexion"):
+    """Read the analog channels of a C3D file.
+
+    Parameters
+    ----------
+    mapping : dict, optional
+        ``{analog label or 0-based index: muscle, aux name or "-"}``.
+    unit : str, optional
+        EMG unit when ``ANALOG:UNITS`` is missing or wrong.
+    torque_nm_per_unit, force_n_per_unit, unknown_channels, required_muscles, knee_angle_convention
+        As for :func:`synergysim.io.spike2.read_spike2`.
+
+    Returns
+    -------
+    Recording
+        EMG in volts at ``ANALOG:RATE``; events in seconds.
+    """
+    import ezc3d
+
+    path = check_file(path)
+    try:
+        c3d = ezc3d.c3d(str(path))
+    except Exception as error:  # ezc3d raises RuntimeError/IOError on broken files
+        raise InputError(path, f"not a readable C3D file ({type(error).__name__}: {error})") from None
+    parameters = c3d["parameters"]
+    analogs = np.asarray(c3d["data"]["analogs"], dtype=float)
+    labels = [str(s).strip() for s in (_value(parameters, "ANALOG", "LABELS") or [])]
+    if analogs.size == 0 or not labels:
+        raise InputError(path, "the C3D file has no analog channels")
+    data = analogs[0] if analogs.ndim == 3 else analogs
+    if data.shape[0] != len(labels):
+        raise InputError(path, f"ANALOG:LABELS names {len(labels)} channels but there are {data.shape[0]}")
+    rate_values = _value(parameters, "ANALOG", "RATE")
+    if rate_values is None or len(np.atleast_1d(rate_values)) == 0:
+        raise InputError(path, "the C3D file does not give ANALOG:RATE")
+    rate = float(np.atleast_1d(rate_values)[0])
+    units = [str(u).strip() for u in (_value(parameters, "ANALOG", "UNITS") or [])]
+    units += [""] * (len(labels) - len(units))
+
+    roles = resolve_channels(labels, source=path, mapping=mapping, unknown_channels=unknown_channels)
+    emg_roles = [r for r in roles if r.kind == "emg" or (r.kind == "unknown" and is_voltage_unit(unit or units[r.index]))]
+    rows = []
+    for role in emg_roles:
+        scale = volts_per_unit_option(unit) if unit is not None else volts_per_unit(
+            units[role.index], source=path, channel=role.label)
+        rows.append(data[role.index] * scale)
+
+    aux, notes = {}, {}
+    calibration = {"torque": torque_nm_per_unit, "force": force_n_per_unit}
+    for role in roles:
+        if role.kind == "aux":
+            converted, aux_unit = aux_to_convention(
+                role.name, data[role.index], units[role.index], source=path, label=role.label, notes=notes,
+                scale=calibration.get(role.name), knee_angle_convention=knee_angle_convention)
+            aux[role.name] = make_aux(role.name, converted, rate, aux_unit)
+        elif role.kind == "unknown" and role not in emg_roles:
+            aux[role.name] = make_aux(role.name, data[role.index], rate, units[role.index])
+
+    events = []
+    times = _value(parameters, "EVENT", "TIMES")
+    if times is not None and np.size(times):
+        times = np.asarray(times, dtype=float).reshape(2, -1)
+        event_labels = list(_value(parameters, "EVENT", "LABELS") or [])
+        contexts = list(_value(parameters, "EVENT", "CONTEXTS") or [])
+        for i in range(times.shape[1]):
+            label = str(event_labels[i]).strip() if i < len(event_labels) else f"event {i + 1}"
+            context = str(contexts[i]).strip() if i < len(contexts) else ""
+            events.append(Event(name=f"{context} {label}".strip(), time_s=float(times[0, i] * 60 + times[1, i])))
+        first_frame = c3d["header"]["points"].get("first_frame", 0)
+        point_rate = float(np.atleast_1d(_value(parameters, "POINT", "RATE", [0]))[0] or 0)
+        if first_frame and point_rate:
+            # C3D event times are from the start of the capture, frame 1; the analogs start at first_frame
+            offset = first_frame / point_rate
+            events = [Event(e.name, e.time_s - offset) for e in events]
+
+    metadata = {
+        "emg_unit_in_file": unit or ", ".join(sorted({units[r.index] for r in emg_roles})),
+        "channel_labels": {r.name: r.label for r in roles if r.kind != "drop"},
+        "channel_units_in_file": dict(zip(labels, units)),
+        "n_points": int(c3d["header"]["points"].get("size", 0)),
+    }
+    if notes:
+        metadata["assumed_units"] = notes
+    return finish_recording(
+        emg=np.vstack(rows) if rows else np.empty((0, data.shape[1])), rate_hz=rate,
+        muscles=[r.name for r in emg_roles], source=path, fmt=FORMAT, aux=aux, events=events,
+        metadata=metadata, required_muscles=required_muscles,
+    )

@@ -1,0 +1,109 @@
+"""Reader for EDF / EDF+ / BDF / BDF+ files, through ``pyedflib``.
+
+Signals whose labels are muscle names (or ``mapping``) are EMG, converted from their physical
+dimension (``uV``, ``mV``, ``V``) to volts; knee angle / torque / force signals become aux signals
+at their own sample rates; EDF+ annotations become events (onset in seconds, the annotation
+text as name).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from synergysim.errors import InputError
+from synergysim.io._common import (
+    aux_to_convention, check_file, finish_recording, is_voltage_unit, make_aux, resolve_channels,
+    volts_per_unit, volts_per_unit_option,
+)
+from synergysim.recording import Event
+
+FORMAT = "edf"
+
+
+def looks_like(head: bytes) -> bool:
+    """EDF starts with the version ``"0       "``; BDF with ``0xFF "BIOSEMI"``."""
+    return head[:8] == b"0       " or head[:8] == b"\xffBIOSEMI"
+
+
+def read_edf(path, *, mapping=None, unit=None, unknown_channels="error", required_muscles=None,
+             torque_nm_per_unit=None, force_n_per_unit=None, knee_angle_convention="flexion"):
+    """Read an EDF(+)/BDF(+) file.
+
+    Parameters
+    ----------
+    mapping : dict, optional
+        ``{signal label or 0-based index: muscle, aux name or "-"}``.
+    unit : str, optional
+        EMG unit overriding the signals' physical dimension.
+    torque_nm_per_unit, force_n_per_unit, unknown_channels, required_muscles, knee_angle_convention
+        As for :func:`synergysim.io.spike2.read_spike2`.
+
+    Returns
+    -------
+    Recording
+        EMG in volts at the EMG signals' common sample rate; events from the annotations.
+    """
+    import pyedflib
+
+    path = check_file(path)
+    try:
+        reader = pyedflib.EdfReader(str(path))
+    except Exception as error:  # OSError "... file is damaged / not EDF compliant" etc.
+        raise InputError(path, f"not a readable EDF/BDF file ({type(error).__name__}: {error})") from None
+    try:
+        n = reader.signals_in_file
+        labels = [reader.getLabel(i).strip() for i in range(n)]
+        units = [reader.getPhysicalDimension(i).strip() for i in range(n)]
+        rates = [float(reader.getSampleFrequency(i)) for i in range(n)]
+        roles = resolve_channels(labels, source=path, mapping=mapping, unknown_channels=unknown_channels)
+        signals = {r.index: np.asarray(reader.readSignal(r.index), dtype=float) for r in roles if r.kind != "drop"}
+        onsets, durations, texts = reader.readAnnotations()
+        file_info = {"startdate": str(reader.getStartdatetime()), "file_duration_s": float(reader.getFileDuration())}
+    except InputError:
+        raise
+    except Exception as error:
+        raise InputError(path, f"could not read the EDF signals ({type(error).__name__}: {error})") from None
+    finally:
+        reader.close()
+
+    top_rate = max(rates)
+    emg_roles = [r for r in roles if r.kind == "emg" or (
+        r.kind == "unknown" and rates[r.index] == top_rate and is_voltage_unit(unit or units[r.index]))]
+    if not emg_roles:
+        raise InputError(path, f"no EMG signal found among {', '.join(labels)}; give a mapping")
+    emg_rates = {rates[r.index] for r in emg_roles}
+    if len(emg_rates) > 1:
+        raise InputError(path, "the EMG signals have different sample rates: " + ", ".join(
+            f"{labels[r.index]} {rates[r.index]:g} Hz" for r in emg_roles))
+    length = min(len(signals[r.index]) for r in emg_roles)
+    rows = []
+    for role in emg_roles:
+        scale = volts_per_unit_option(unit) if unit is not None else volts_per_unit(
+            units[role.index], source=path, channel=role.label)
+        rows.append(signals[role.index][:length] * scale)
+
+    aux, notes = {}, {}
+    calibration = {"torque": torque_nm_per_unit, "force": force_n_per_unit}
+    for role in roles:
+        if role.kind == "aux":
+            converted, aux_unit = aux_to_convention(
+                role.name, signals[role.index], units[role.index], source=path, label=role.label, notes=notes,
+                scale=calibration.get(role.name), knee_angle_convention=knee_angle_convention)
+            aux[role.name] = make_aux(role.name, converted, rates[role.index], aux_unit)
+        elif role.kind == "unknown" and role not in emg_roles:
+            aux[role.name] = make_aux(role.name, signals[role.index], rates[role.index], units[role.index])
+
+    events = [Event(name=str(text).strip() or "annotation", time_s=float(onset)) for onset, text in zip(onsets, texts)]
+    metadata = {
+        "emg_unit_in_file": unit or ", ".join(sorted({units[r.index] for r in emg_roles})),
+        "channel_labels": {r.name: r.label for r in roles if r.kind != "drop"},
+        "channel_units_in_file": dict(zip(labels, units)),
+        "variant": "bdf" if path.suffix.lower() == ".bdf" else "edf",
+        **file_info,
+    }
+    if notes:
+        metadata["assumed_units"] = notes
+    return finish_recording(
+        emg=np.vstack(rows), rate_hz=emg_rates.pop(), muscles=[r.name for r in emg_roles], source=path, fmt=FORMAT,
+        aux=aux, events=events, metadata=metadata, required_muscles=required_muscles,
+    )

@@ -1,0 +1,91 @@
+"""Reader for the Leeds study CSV: one recording per file, a ``Times`` column and one column per muscle.
+
+The layout of the lab that recorded the paper's data (Feldotto et al. 2022, Sec. 2.1): first row
+quoted column names ``"Times","RF","VL","VM","ST","BF","MG","TA"``, ``Times`` in seconds, EMG in
+volts, about 2000 Hz; file names contain ``_<angle>deg`` (e.g. ``p1_60deg.csv``). The sampling rate
+is taken from the ``Times`` column, which must be strictly increasing and uniform within 5 %.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from synergysim.errors import InputError
+from synergysim.io._common import (
+    check_file, condition_from_file_name, finish_recording, resolve_channels, volts_per_unit_option,
+)
+from synergysim.io._table import read_numeric_table
+
+FORMAT = "leeds-csv"
+TIME_LABELS = ("times", "time")
+#: Largest allowed deviation of one sampling interval from the median interval (fraction).
+UNIFORM_TOLERANCE = 0.05
+
+
+def looks_like(first_line: str) -> bool:
+    """True when the first line is a Leeds header (first field ``Times``, comma separated)."""
+    fields = [f.strip().strip('"').strip() for f in first_line.split(",")]
+    return len(fields) >= 2 and fields[0].lower() in TIME_LABELS
+
+
+def rate_from_times(times: np.ndarray, *, source, column: str = "Times", first_line: int = 2) -> float:
+    """Sampling rate in Hz from a time column in seconds; InputError if not increasing or not uniform."""
+    if len(times) < 2:
+        raise InputError(source, f"the {column} column has fewer than 2 samples")
+    steps = np.diff(times)
+    not_increasing = np.flatnonzero(steps <= 0)
+    if len(not_increasing):
+        i = int(not_increasing[0])
+        raise InputError(source, f"the {column} column is not strictly increasing: line {i + first_line + 1} "
+                         f"has {times[i + 1]:g} s after {times[i]:g} s")
+    median = float(np.median(steps))
+    deviation = np.abs(steps - median) / median
+    worst = int(np.argmax(deviation))
+    if deviation[worst] > UNIFORM_TOLERANCE:
+        raise InputError(source, f"the {column} column is not uniformly sampled: the step at line "
+                         f"{worst + first_line + 1} is {steps[worst]:g} s, the median step {median:g} s")
+    return (len(times) - 1) / float(times[-1] - times[0])
+
+
+def read_leeds_csv(path, *, mapping=None, unit="V", unknown_channels="error", required_muscles=None):
+    """Read one Leeds study CSV.
+
+    Parameters
+    ----------
+    path : path-like
+    mapping : dict, optional
+        ``{column name or 0-based index: muscle}`` for columns that are not muscle names.
+    unit : str, default="V"
+        Unit of the EMG values in the file (``V``, ``mV``, ``uV``); stored in volts.
+    unknown_channels : {"error", "keep", "ignore"}, default="error"
+    required_muscles : sequence of str, optional
+        InputError if any is missing.
+
+    Returns
+    -------
+    Recording
+        ``format="leeds-csv"``; EMG in volts at the rate of the ``Times`` column; ``subject`` and
+        ``knee_angle_deg`` from the file name when it has them (``p1_60deg.csv``).
+    """
+    path = check_file(path)
+    labels, values, first_data_line = read_numeric_table(path, delimiter=",", header=True)
+    if labels[0].strip().lower() not in TIME_LABELS:
+        raise InputError(path, f"the first column must be Times (seconds), got {labels[0]!r}")
+    rate_hz = rate_from_times(values[:, 0], source=path, column=labels[0], first_line=first_data_line)
+    roles = resolve_channels(labels[1:], source=path, mapping=mapping, unknown_channels=unknown_channels)
+    kept = [r for r in roles if r.kind in ("emg", "unknown")]
+    aux_roles = [r for r in roles if r.kind == "aux"]
+    if aux_roles:
+        raise InputError(path, f"column {aux_roles[0].label!r} is not EMG; a Leeds CSV holds only EMG columns "
+                         "(read it with fmt='csv' and a mapping)")
+    scale = volts_per_unit_option(unit)
+    emg = values[:, [r.index + 1 for r in kept]].T * scale
+    metadata = {
+        "emg_unit_in_file": unit,
+        "channel_labels": {r.name: r.label for r in kept},
+        "time_start_s": float(values[0, 0]),
+    }
+    return finish_recording(
+        emg=emg, rate_hz=rate_hz, muscles=[r.name for r in kept], source=path, fmt=FORMAT,
+        metadata=metadata, required_muscles=required_muscles, **condition_from_file_name(path),
+    )

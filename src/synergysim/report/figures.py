@@ -1,0 +1,328 @@
+"""Figures of a study run, drawn from its tables (matplotlib; each function returns a Figure).
+
+Conventions: knee flexion angle in degrees (0 = straight), torque in N·m (extension positive),
+activations in [0, 1]. The figures mirror the results of Feldotto et al. (2022): muscle-angle
+correlations (Fig. 8), knee torque per trial with sub-maximal trials (Fig. 9), natural vs evolved
+patterns (Figs. 10-11).
+"""
+
+from __future__ import annotations
+
+import io
+
+import numpy as np
+
+from synergysim.recording import CANONICAL_MUSCLES
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def figure_png(figure, *, dpi: int = 80) -> bytes:
+    """The figure as PNG bytes."""
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png", dpi=dpi, bbox_inches="tight")
+    return buffer.getvalue()
+
+
+def _muscles(table) -> list[str]:
+    present = list(dict.fromkeys(table["muscle"])) if "muscle" in table else []
+    return [m for m in CANONICAL_MUSCLES if m in present] + [m for m in present if m not in CANONICAL_MUSCLES]
+
+
+def activations_figure(activations):
+    """Activation of each muscle against knee angle, one line per subject (mean over trials)."""
+    if not len(activations):
+        return None
+    plt = _pyplot()
+    muscles = _muscles(activations)
+    columns = min(4, max(1, len(muscles)))
+    rows = int(np.ceil(len(muscles) / columns))
+    figure, axes = plt.subplots(rows, columns, figsize=(3.0 * columns, 2.4 * rows), sharex=True, sharey=True, squeeze=False)
+    for axis, muscle in zip(axes.flat, muscles):
+        part = activations[activations["muscle"] == muscle]
+        for subject, by_subject in part.groupby("subject", sort=True):
+            means = by_subject.groupby("knee_angle_deg")["activation"].agg(["mean", "std"]).sort_index()
+            axis.errorbar(means.index, means["mean"], yerr=means["std"].fillna(0), marker="o", ms=3, capsize=2, label=str(subject))
+        axis.set_title(muscle)
+        axis.set_ylim(0, 1.05)
+        axis.grid(alpha=0.3)
+    for axis in axes.flat[len(muscles):]:
+        axis.set_visible(False)
+    for axis in axes[-1]:
+        axis.set_xlabel("knee flexion (deg)")
+    for axis in axes[:, 0]:
+        axis.set_ylabel("activation")
+    handles, labels = axes.flat[0].get_legend_handles_labels()
+    if handles:
+        figure.legend(handles, labels, loc="upper right", title="subject", fontsize=7)
+    figure.suptitle("Activations per muscle, angle and subject (mean ± sd over trials)")
+    figure.tight_layout()
+    return figure
+
+
+def correlations_figure(correlations):
+    """Pearson r of each muscle's activation with knee angle, per subject and pooled (paper's Fig. 8)."""
+    if not len(correlations):
+        return None
+    plt = _pyplot()
+    figure, axis = plt.subplots(figsize=(7, 3.2))
+    if len(correlations):
+        muscles = _muscles(correlations)
+        subjects = list(dict.fromkeys(correlations["subject"].astype(str)))
+        width = 0.8 / max(1, len(subjects))
+        x = np.arange(len(muscles))
+        for index, subject in enumerate(subjects):
+            part = correlations[correlations["subject"].astype(str) == subject].set_index("muscle")
+            values = [float(part["r"].get(m, np.nan)) for m in muscles]
+            axis.bar(x + (index - (len(subjects) - 1) / 2) * width, values, width,
+                     label=subject, color="0.2" if subject == "pooled" else None)
+        axis.set_xticks(x, muscles)
+        axis.legend(fontsize=7, ncol=min(6, len(subjects)))
+    axis.axhline(0, color="k", lw=0.8)
+    axis.set_ylim(-1, 1)
+    axis.set_ylabel("Pearson r with knee angle")
+    axis.set_title("Muscle-angle correlations")
+    axis.grid(axis="y", alpha=0.3)
+    figure.tight_layout()
+    return figure
+
+
+def torques_figure(torques, submaximal=None):
+    """Knee torque of every trial, per subject and angle, sub-maximal trials marked (paper's Fig. 9)."""
+    if not len(torques):
+        return None
+    plt = _pyplot()
+    method = torques["method"].iloc[0] if len(torques) else "static"
+    data = torques[torques["method"] == method] if len(torques) else torques
+    subjects = sorted(data["subject"].astype(str).unique()) if len(data) else []
+    flagged = set()
+    if submaximal is not None and len(submaximal) and "submaximal" in submaximal:
+        for row in submaximal[submaximal["submaximal"].astype(bool)].itertuples():
+            flagged.add((row.recording, int(row.trial)))
+    figure, axes = plt.subplots(1, max(1, len(subjects)), figsize=(3.6 * max(1, len(subjects)), 3.0), sharey=True, squeeze=False)
+    for axis, subject in zip(axes[0], subjects):
+        part = data[data["subject"].astype(str) == subject]
+        angles = sorted(part["knee_angle_deg"].unique())
+        for position, angle in enumerate(angles):
+            trials = part[part["knee_angle_deg"] == angle].sort_values("trial")
+            n = len(trials)
+            xs = position + (np.arange(n) - (n - 1) / 2) * (0.8 / max(n, 1))
+            colours = ["tab:red" if (r, int(t)) in flagged else "tab:blue" for r, t in zip(trials["recording"], trials["trial"])]
+            axis.bar(xs, trials["muscle_torque_nm"], width=0.8 / max(n, 1) * 0.9, color=colours)
+        axis.set_xticks(range(len(angles)), [f"{a:g}°" for a in angles])
+        axis.set_title(f"subject {subject}")
+        axis.set_xlabel("knee flexion; trials left to right")
+        axis.grid(axis="y", alpha=0.3)
+    axes[0][0].set_ylabel("knee extension torque (N·m)")
+    figure.suptitle(f"Knee torque per trial ({method}); red = flagged sub-maximal")
+    figure.tight_layout()
+    return figure
+
+
+def natural_vs_evolved_figure(evolved, comparison, *, max_panels: int = 4):
+    """Natural vs evolved activation per muscle for a few trials, with the torque each gives (Figs. 10-11)."""
+    if not len(evolved) or not len(comparison):
+        return None
+    plt = _pyplot()
+    first_run = evolved[evolved["run"] == evolved["run"].min()] if len(evolved) else evolved
+    keys = list(dict.fromkeys(zip(first_run["recording"], first_run["trial"]))) if len(first_run) else []
+    # one trial per angle of the first subject (as the paper shows one subject at an angle), then others
+    chosen, seen_angles = [], set()
+    for key in keys:
+        angle = float(first_run[(first_run["recording"] == key[0])]["knee_angle_deg"].iloc[0])
+        if angle not in seen_angles:
+            chosen.append(key)
+            seen_angles.add(angle)
+        if len(chosen) == max_panels:
+            break
+    figure, axes = plt.subplots(1, max(1, len(chosen)), figsize=(3.4 * max(1, len(chosen)), 3.0), sharey=True, squeeze=False)
+    for axis, (recording, trial) in zip(axes[0], chosen):
+        part = first_run[(first_run["recording"] == recording) & (first_run["trial"] == trial)]
+        muscles = _muscles(part)
+        part = part.set_index("muscle").loc[muscles]
+        x = np.arange(len(muscles))
+        axis.bar(x - 0.2, part["natural"], 0.4, label="natural (EMG)")
+        axis.bar(x + 0.2, part["evolved"], 0.4, label="evolved")
+        row = comparison[(comparison["recording"] == recording) & (comparison["trial"] == trial)].iloc[0]
+        axis.set_title(f"{row['subject']} {row['knee_angle_deg']:g}° trial {trial}\n"
+                       f"{row['target_torque_nm']:.0f} vs {row['evolved_torque_nm']:.0f} N·m, cos {row['cosine_similarity']:.2f}",
+                       fontsize=8)
+        axis.set_xticks(x, muscles, fontsize=7)
+        axis.set_ylim(0, 1.05)
+    axes[0][0].set_ylabel("activation")
+    axes[0][0].legend(fontsize=7)
+    figure.suptitle("Natural vs evolved activation patterns (same knee torque)")
+    figure.tight_layout()
+    return figure
+
+
+def similarity_figure(comparison):
+    """Cosine similarity and Pearson r of natural vs evolved patterns against knee angle."""
+    if not len(comparison):
+        return None
+    plt = _pyplot()
+    figure, axes = plt.subplots(1, 2, figsize=(7, 2.8), sharex=True)
+    for axis, column, label in ((axes[0], "cosine_similarity", "cosine similarity"), (axes[1], "pearson_r", "Pearson r")):
+        if len(comparison):
+            for subject, part in comparison.groupby("subject", sort=True):
+                axis.scatter(part["knee_angle_deg"], part[column], s=12, label=str(subject), alpha=0.8)
+        axis.set_xlabel("knee flexion (deg)")
+        axis.set_ylabel(label)
+        axis.set_ylim(-1.05, 1.05)
+        axis.grid(alpha=0.3)
+    if len(comparison):
+        axes[0].legend(fontsize=7, title="subject")
+    figure.suptitle("Similarity of natural and evolved patterns per trial")
+    figure.tight_layout()
+    return figure
+
+
+def synergies_figure(synergies, synergy_vaf=None, *, vaf_threshold: float | None = None):
+    """Synergy weights (NMF) of the pooled activation table, and VAF against the number of synergies."""
+    if not len(synergies):
+        return None
+    plt = _pyplot()
+    pooled = synergies[synergies["scope"] == "pooled"]
+    n = int(pooled["synergy"].max()) if len(pooled) else 0
+    figure, axes = plt.subplots(1, n + 1, figsize=(2.8 * (n + 1), 2.8), squeeze=False)
+    for index in range(1, n + 1):
+        part = pooled[pooled["synergy"] == index]
+        axes[0][index - 1].bar(part["muscle"], part["weight"], color="tab:green")
+        axes[0][index - 1].set_title(f"pooled synergy {index}")
+        axes[0][index - 1].tick_params(axis="x", labelsize=7)
+    axis = axes[0][n]
+    if synergy_vaf is not None and len(synergy_vaf):
+        for scope, part in synergy_vaf.groupby("scope", sort=False):
+            axis.plot(part["n_synergies"], part["vaf"], marker="o", ms=3, label=str(scope),
+                      color="k" if scope == "pooled" else None)
+        axis.legend(fontsize=6)
+    if vaf_threshold is not None:
+        axis.axhline(vaf_threshold, color="tab:red", ls="--", lw=0.8)
+    axis.set_xlabel("number of synergies")
+    axis.set_ylabel("VAF")
+    axis.set_ylim(0, 1.02)
+    axis.set_title("VAF")
+    figure.suptitle("Muscle synergies (NMF of the activation table, trials x muscles)")
+    figure.tight_layout()
+    return figure
+
+
+def spectrum_figure(spectrum, cutoff_hz):
+    """The spectrum averaged over all trials of the study, with the cut-off frequency (paper's Fig. 6)."""
+    plt = _pyplot()
+    figure, axis = plt.subplots(figsize=(6, 2.8))
+    if spectrum is not None:
+        frequencies = np.asarray(spectrum["frequencies_hz"], float)
+        amplitude = np.asarray(spectrum["amplitude"], float)
+        axis.plot(frequencies, amplitude, lw=0.8)
+        axis.set_xlim(0, min(frequencies.max(), 600))
+    if cutoff_hz is not None and np.isfinite(cutoff_hz):
+        axis.axvline(cutoff_hz, color="tab:red", ls="--", label=f"cut-off {cutoff_hz:.0f} Hz")
+        axis.legend()
+    axis.set_xlabel("frequency (Hz)")
+    axis.set_ylabel("mean |FFT| (V)")
+    axis.set_title("Spectrum averaged over all trials of the study")
+    figure.tight_layout()
+    return figure
+
+
+def study_figures(tables: dict, extras: dict, *, config: dict) -> dict:
+    """Every figure of the report that is drawn from the run's tables, by name."""
+    figures = {}
+    builders = {
+        "spectrum": lambda: _spectrum(extras),
+        "activations": lambda: activations_figure(tables["activations"]),
+        "correlations": lambda: correlations_figure(tables["correlations"]),
+        "torques": lambda: torques_figure(tables["torques"], tables.get("submaximal")),
+        "natural_vs_evolved": lambda: natural_vs_evolved_figure(tables["evolved"], tables["comparison"]),
+        "similarity": lambda: similarity_figure(tables["comparison"]),
+        "synergies": lambda: synergies_figure(tables["synergies"], tables.get("synergy_vaf"),
+                                              vaf_threshold=config["synergies"].get("vaf_threshold")),
+    }
+    if config["report"].get("leg_picture", True):
+        builders["leg"] = lambda: leg_figure(tables, config)
+    for name, build in builders.items():
+        try:
+            figure = build()
+        except Exception:  # a figure that cannot be drawn leaves its section without it
+            figure = None
+        if figure is not None:
+            figures[name] = figure
+    return figures
+
+
+def _spectrum(extras):
+    spectrum, cutoff = extras.get("spectrum"), extras.get("cutoff_hz")
+    if spectrum is None and cutoff is None:
+        return None
+    try:
+        from synergysim.emg import figures as emg_figures
+
+        return emg_figures.spectrum_figure(spectrum, cutoff_hz=cutoff)
+    except (ImportError, AttributeError, TypeError):
+        return spectrum_figure(spectrum, cutoff)
+
+
+def leg_figure(tables, config):
+    """The sagittal leg picture of the strongest trial, muscles coloured by activation (paper's Fig. 5)."""
+    torques = tables["torques"]
+    if not len(torques):
+        return None
+    row = torques.sort_values("muscle_torque_nm", ascending=False, kind="mergesort").iloc[0]
+    part = tables["activations"]
+    part = part[(part["recording"] == row["recording"]) & (part["trial"] == row["trial"])]
+    activations = {str(m): float(np.clip(a, 0, 1)) for m, a in zip(part["muscle"], part["activation"])}
+    import json
+
+    from synergysim.model import figures as model_figures
+    from synergysim.study.stages import _knee_model
+
+    model = _knee_model(json.dumps(config["model"], sort_keys=True))
+    counter = row.get("counter_torque_nm")
+    if counter is None or not np.isfinite(counter):
+        counter = float(row["muscle_torque_nm"]) + float(row["gravity_moment_nm"])
+    figure = model_figures.leg_figure(model, float(row["knee_angle_deg"]), activations, counter_torque_nm=counter)
+    figure.suptitle(f"{row['subject']} {row['knee_angle_deg']:g}° trial {int(row['trial'])}: {row['muscle_torque_nm']:.0f} N·m")
+    return figure
+
+
+def trial_localisation_figure(recording, localisation, *, max_points: int = 20000):
+    """The paper's Fig. 5 for one recording: summed activity spectrogram, activity curve with the
+    threshold, and the EMG with each trial's span (shaded) and centre (cross).
+
+    ``localisation`` is a :class:`synergysim.emg.trials.Localisation`; EMG in volts is drawn in mV.
+    """
+    plt = _pyplot()
+    figure, axes = plt.subplots(3, 1, figsize=(8, 5.4), sharex=True)
+    times, freqs = np.asarray(localisation.times_s), np.asarray(localisation.frequencies_hz)
+    power = np.asarray(localisation.spectrogram)
+    axes[0].pcolormesh(times, freqs, 10 * np.log10(power + np.finfo(float).tiny), shading="auto", cmap="viridis")
+    axes[0].set_ylabel("Hz")
+    axes[0].set_ylim(0, min(freqs.max(), 500))
+    axes[0].set_title("summed activity spectrogram (dB)", fontsize=9)
+    axes[1].plot(times, localisation.curve, lw=0.8)
+    axes[1].axhline(localisation.threshold, color="tab:red", ls="--", lw=0.8, label="threshold")
+    axes[1].set_ylabel("activity")
+    axes[1].set_title(f"activity curve (SNR {localisation.snr_db:.0f} dB)", fontsize=9)
+    axes[1].legend(fontsize=7, loc="upper right")
+    step = max(1, recording.n_samples // max_points)
+    t = recording.times()[::step]
+    for row, muscle in enumerate(recording.muscles):
+        axes[2].plot(t, recording.emg[row, ::step] * 1e3, lw=0.4, label=muscle)
+    for trial in localisation.trials:
+        for axis in axes[1:]:
+            axis.axvspan(trial.start_s, trial.end_s, color="tab:orange", alpha=0.15)
+        axes[2].plot([trial.centre_s], [0.0], marker="x", color="k", ms=8, mew=2)
+    axes[2].set_ylabel("EMG (mV)")
+    axes[2].set_xlabel("time (s)")
+    axes[2].legend(fontsize=6, ncol=len(recording.muscles), loc="upper right")
+    axes[2].set_title(f"EMG with the {len(localisation.trials)} trials found (spans shaded, centres x)", fontsize=9)
+    figure.tight_layout()
+    return figure

@@ -1,0 +1,171 @@
+"""OUT/report.html: one self-contained page (figures embedded as base64 PNG) from a run's stored results.
+
+The report reads only what the run wrote (tables, ``figures/``, ``extras.json``,
+``provenance.json``); it recomputes nothing, so ``write_report(out)`` can be run again on an old
+folder. Sections mirror the results of Feldotto et al. (2022).
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+from pathlib import Path
+
+import pandas as pd
+
+from synergysim.study.store import atomic_write_text, read_tables
+
+_CSS = """
+body{font-family:system-ui,-apple-system,"Segoe UI",Roboto,sans-serif;margin:0 auto;max-width:1100px;padding:0 1.2em 3em;color:#222;line-height:1.45}
+h1{margin-top:1em}h2{border-bottom:1px solid #ccc;padding-bottom:.2em;margin-top:2em}
+table{border-collapse:collapse;font-size:.85em;margin:.6em 0}th,td{border:1px solid #ddd;padding:.2em .5em;text-align:right}
+th{background:#f3f3f3}td:first-child,th:first-child{text-align:left}
+img{max-width:100%;height:auto;display:block;margin:.5em 0}
+nav a{margin-right:.8em}.note{color:#666;font-size:.9em}.bad{color:#b00020;font-weight:600}.ok{color:#0a7a28;font-weight:600}
+details{margin:.4em 0}summary{cursor:pointer}pre{background:#f7f7f7;padding:.6em;overflow:auto;font-size:.8em}
+.grid{display:grid;grid-template-columns:repeat(auto-fill,minmax(240px,1fr));gap:.8em}.kv td{text-align:left}
+"""
+
+SECTIONS = (
+    ("glance", "The study at a glance"),
+    ("trials", "Trial localisation"),
+    ("spectrum", "Spectrum and cut-off"),
+    ("activations", "Activations"),
+    ("correlations", "Muscle-angle correlations"),
+    ("torques", "Knee torque per trial"),
+    ("evolved", "Natural vs evolved patterns"),
+    ("synergies", "Synergies and VAF"),
+    ("leg", "The leg"),
+    ("failures", "Failures"),
+    ("provenance", "Provenance"),
+)
+
+
+def _image(path: Path, alt: str) -> str:
+    data = base64.b64encode(path.read_bytes()).decode("ascii")
+    return f'<img src="data:image/png;base64,{data}" alt="{html.escape(alt)}">'
+
+
+def _figure(out: Path, name: str, alt: str) -> str:
+    path = out / "figures" / f"{name}.png"
+    if not path.exists():
+        return '<p class="note">(no figure: this stage produced no result)</p>'
+    return _image(path, alt)
+
+
+def _table(frame: pd.DataFrame | None, *, max_rows: int = 60, float_format="{:.3g}".format) -> str:
+    if frame is None or frame.empty:
+        return '<p class="note">(empty)</p>'
+    shown = frame.head(max_rows)
+    text = shown.to_html(index=False, border=0, float_format=float_format, na_rep="", escape=True)
+    if len(frame) > max_rows:
+        text += f'<p class="note">first {max_rows} of {len(frame)} rows; the whole table is in the Parquet/CSV file.</p>'
+    return text
+
+
+def _kv(pairs) -> str:
+    rows = "".join(f"<tr><th>{html.escape(str(k))}</th><td>{html.escape(str(v))}</td></tr>" for k, v in pairs)
+    return f'<table class="kv">{rows}</table>'
+
+
+def write_report(out) -> Path:
+    """Write ``out/report.html`` from the stored results of a run; returns its path."""
+    out = Path(out)
+    tables = read_tables(out)
+    provenance = json.loads((out / "provenance.json").read_text()) if (out / "provenance.json").exists() else {}
+    extras = json.loads((out / "extras.json").read_text()) if (out / "extras.json").exists() else {}
+    config = provenance.get("config", {})
+    empty = pd.DataFrame()
+    get = lambda name: tables.get(name, empty)  # noqa: E731
+    recordings, trials, failures = get("recordings"), get("trials"), get("failures")
+    activations, torques, comparison = get("activations"), get("torques"), get("comparison")
+    body = []
+    body.append("<h1>synergysim study report</h1>")
+    body.append(f'<p class="note">Study <code>{html.escape(str(extras.get("study", provenance.get("study", ""))))}</code>, '
+                f'run {html.escape(str(provenance.get("started", "")))} to {html.escape(str(provenance.get("finished", "")))} UTC, '
+                f'synergysim {html.escape(str(provenance.get("synergysim", "")))}. After Feldotto et al. (2022), '
+                '<i>Evaluating Muscle Synergies with EMG Data and Physics Simulation in the Neurorobotics Platform</i>.</p>')
+    body.append("<nav>" + "".join(f'<a href="#{key}">{html.escape(title)}</a>' for key, title in SECTIONS) + "</nav>")
+
+    # the study at a glance
+    status = ('<span class="ok">every recording analysed</span>' if failures.empty else
+              f'<span class="bad">{len(failures)} failure(s): see <a href="#failures">Failures</a></span>')
+    glance = [
+        ("recordings analysed", len(recordings)),
+        ("subjects", ", ".join(map(str, sorted(recordings["subject"].dropna().unique()))) if "subject" in recordings else ""),
+        ("knee angles (deg)", ", ".join(f"{a:g}" for a in sorted(recordings["knee_angle_deg"].dropna().unique())) if "knee_angle_deg" in recordings else ""),
+        ("positions", ", ".join(map(str, sorted(recordings["position"].dropna().unique()))) if "position" in recordings else ""),
+        ("trials found", len(trials)),
+        ("activation method", config.get("activations", {}).get("method", "")),
+        ("cut-off frequency (Hz)", "" if extras.get("cutoff_hz") is None else f"{extras['cutoff_hz']:.1f}"),
+        ("torque method", config.get("torque", {}).get("method", "")),
+        ("evolve solver", config.get("evolve", {}).get("solver", "")),
+        ("execution", json.dumps(provenance.get("execution", {}))),
+        ("wall time (s)", provenance.get("wall_time_s", "")),
+    ]
+    body.append(f'<h2 id="glance">The study at a glance</h2><p>{status}</p>{_kv(glance)}')
+    if not recordings.empty:
+        body.append("<details><summary>Recordings</summary>" + _table(recordings.drop(columns=["sha256"], errors="ignore"), max_rows=500) + "</details>")
+
+    # trial localisation
+    body.append('<h2 id="trials">Trial localisation</h2><p>Summed activity spectrogram, activity curve with the '
+                'SNR threshold, and the EMG with each trial\'s span and centre (the paper\'s Fig. 5).</p>')
+    localisation = sorted((out / "figures" / "localisation").glob("*.png")) if (out / "figures" / "localisation").exists() else []
+    inline = int(config.get("report", {}).get("localisation_figures", 4))
+    for index, path in enumerate(localisation):
+        name = path.stem.replace("__", "/")
+        image = _image(path, f"trial localisation of {name}")
+        if index < inline:
+            body.append(f"<h3>{html.escape(name)}</h3>{image}")
+        else:
+            body.append(f"<details><summary>{html.escape(name)}</summary>{image}</details>")
+    if trials is not None and not trials.empty:
+        body.append("<details><summary>All trials found</summary>" + _table(trials, max_rows=2000) + "</details>")
+
+    body.append(f'<h2 id="spectrum">Spectrum and cut-off</h2>{_figure(out, "spectrum", "averaged spectrum with cut-off")}')
+    if not activations.empty:
+        summary = (activations.groupby(["subject", "knee_angle_deg", "muscle"], sort=True)["activation"]
+                   .agg(["mean", "std", "count"]).reset_index())
+    else:
+        summary = empty
+    body.append('<h2 id="activations">Activations per muscle, angle and subject</h2>'
+                f'{_figure(out, "activations", "activations per muscle")}'
+                f'<details><summary>Mean activation per subject, angle and muscle</summary>{_table(summary, max_rows=1000)}</details>')
+    body.append('<h2 id="correlations">Muscle-angle correlations</h2><p>Pearson correlation of each muscle\'s activation '
+                'with knee angle, per subject and pooled (the paper\'s Fig. 8: quadriceps negative).</p>'
+                f'{_figure(out, "correlations", "muscle-angle correlations")}{_table(get("correlations"))}')
+    flagged = get("submaximal")
+    if "submaximal" in flagged:
+        flagged = flagged[flagged["submaximal"].astype(bool)]
+    body.append('<h2 id="torques">Knee torque per trial</h2><p>Knee extension torque of each trial\'s activations on the '
+                'model; trials well below the subject\'s others at the same angle are flagged sub-maximal (the paper\'s Fig. 9).</p>'
+                f'{_figure(out, "torques", "knee torque per trial")}<h3>Flagged sub-maximal trials</h3>{_table(flagged)}'
+                f'<details><summary>All torques</summary>{_table(torques, max_rows=2000)}</details>')
+    if not comparison.empty:
+        similarity = comparison.groupby(["subject", "knee_angle_deg"], sort=True).agg(
+            trials=("trial", "count"), torque_error_pct_max=("torque_error_pct", "max"),
+            cosine_mean=("cosine_similarity", "mean"), pearson_mean=("pearson_r", "mean"),
+            quadriceps_share_natural=("quadriceps_share_natural", "mean"),
+            quadriceps_share_evolved=("quadriceps_share_evolved", "mean")).reset_index()
+    else:
+        similarity = empty
+    body.append('<h2 id="evolved">Natural vs evolved patterns</h2><p>Patterns found by the solver that produce each '
+                'trial\'s knee torque, beside the EMG-derived one (the paper\'s Figs. 10-11).</p>'
+                f'{_figure(out, "natural_vs_evolved", "natural vs evolved")}{_figure(out, "similarity", "similarity")}'
+                f'{_table(similarity)}')
+    body.append(f'<h2 id="synergies">Synergies and VAF</h2>{_figure(out, "synergies", "synergies")}'
+                f'<details><summary>Synergy weights</summary>{_table(get("synergies"), max_rows=500)}</details>')
+    body.append(f'<h2 id="leg">The leg</h2>{_figure(out, "leg", "leg picture")}')
+    body.append('<h2 id="failures">Failures</h2>' + (
+        '<p class="ok">None: every recording was read and analysed.</p>' if failures.empty else _table(failures, max_rows=1000)))
+    versions = provenance.get("versions", {})
+    body.append('<h2 id="provenance">Provenance</h2>' + _kv([(k, v) for k, v in versions.items()])
+                + "<details><summary>Configuration</summary><pre>" + html.escape(json.dumps(config, indent=2)) + "</pre></details>"
+                + "<details><summary>Input files (sha256)</summary>"
+                + _table(pd.DataFrame(sorted(provenance.get("inputs", {}).get("files", {}).items()), columns=["file", "sha256"]), max_rows=5000)
+                + "</details>")
+    page = ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
+            "<link rel=\"icon\" href=\"data:,\"><meta name=\"viewport\" content=\"width=device-width,initial-scale=1\">"
+            f"<title>synergysim report</title><style>{_CSS}</style></head><body>\n" + "\n".join(body) + "\n</body></html>\n")
+    return atomic_write_text(out / "report.html", page)

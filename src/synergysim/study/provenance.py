@@ -1,0 +1,63 @@
+"""provenance.json: what produced a run's results (versions, configuration, input hashes, times)."""
+
+from __future__ import annotations
+
+import platform
+import sys
+from datetime import datetime, timezone
+from importlib import metadata
+
+#: Distributions whose versions are recorded (the package's dependencies from pyproject.toml).
+DEPENDENCIES = ("numpy", "scipy", "pandas", "pyarrow", "scikit-learn", "matplotlib", "click", "rich",
+                "opensim", "neo", "ezc3d", "pyedflib", "pymoo", "cma", "dask", "distributed")
+
+
+def utc_now() -> str:
+    """The current time, ISO 8601 in UTC (seconds)."""
+    return datetime.now(timezone.utc).isoformat(timespec="seconds")
+
+
+def package_versions() -> dict[str, str | None]:
+    """Installed version of synergysim and of each dependency (None when not installed)."""
+    versions = {}
+    for name in ("synergysim", *DEPENDENCIES):
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = None
+    return versions
+
+
+def build_provenance(*, study, config: dict, input_hashes: dict[str, str], started: str, finished: str,
+                     execution: dict, cache: dict, command: list[str] | None = None) -> dict:
+    """The provenance document of a run.
+
+    Parameters
+    ----------
+    study : path
+        The study folder.
+    config : dict
+        The full configuration used (every option, defaults included).
+    input_hashes : dict
+        Input file (relative to the study folder) -> sha256 of its bytes.
+    started, finished : str
+        ISO 8601 UTC times.
+    execution : dict
+        How it ran (serial, local cluster of N workers, scheduler address).
+    cache : dict
+        Units computed and reused, per kind.
+    """
+    return {
+        "synergysim": package_versions().get("synergysim"),
+        "started": started,
+        "finished": finished,
+        "study": str(study),
+        "command": command if command is not None else list(sys.argv),
+        "python": sys.version.split()[0],
+        "platform": platform.platform(),
+        "versions": package_versions(),
+        "execution": execution,
+        "cache": cache,
+        "inputs": {"hash": "sha256", "files": dict(sorted(input_hashes.items()))},
+        "config": config,
+    }

@@ -1,0 +1,465 @@
+"""run_study: the whole pipeline over a study folder, cached per unit, serial or on Dask.
+
+recordings -> trials -> activations -> knee torque per trial -> evolved patterns -> comparison,
+then the study-level analyses (muscle-angle correlations, synergies, sub-maximal trials), the
+figures and the HTML report. See :mod:`synergysim.study.stages` for the units of work.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pandas as pd
+
+from synergysim.errors import InputError, check_option
+from synergysim.study import stages
+from synergysim.study.config import as_config, section_hash, to_toml
+from synergysim.study.provenance import build_provenance, utc_now
+from synergysim.study.store import (
+    UnitCache, atomic_write_bytes, atomic_write_json, atomic_write_text, file_sha256, text_sha256, write_table,
+)
+
+log = logging.getLogger("synergysim.study")
+
+FAILURE_COLUMNS = ["file", "stage", "reason"]
+
+#: Exit codes of a run (issue 6): all analysed, some recordings failed; 2 (unusable) is an InputError.
+EXIT_OK, EXIT_SOME_FAILED = 0, 3
+
+
+@dataclass
+class StudyResult:
+    """What a study run produced.
+
+    ``tables``: name -> DataFrame (``recordings``, ``trials``, ``activations``, ``torques``,
+    ``torque_muscles``, ``evolved``, ``comparison``, ``correlations``, ``synergies``,
+    ``submaximal``, ``failures``); ``figures``: name -> matplotlib Figure; ``out`` the output
+    folder (None when run without one); ``exit_code`` 0 or 3 (some recordings failed).
+    """
+
+    tables: dict[str, pd.DataFrame]
+    figures: dict
+    provenance: dict
+    config: dict
+    out: Path | None = None
+    report_path: Path | None = None
+    exit_code: int = EXIT_OK
+    extras: dict = field(default_factory=dict)
+
+    @property
+    def failures(self) -> pd.DataFrame:
+        return self.tables["failures"]
+
+    def __getitem__(self, name: str) -> pd.DataFrame:
+        return self.tables[name]
+
+    def summary(self) -> dict:
+        """Counts, paths and the exit code, as plain values (the CLI's ``--json`` output)."""
+        return {
+            "out": None if self.out is None else str(self.out),
+            "report": None if self.report_path is None else str(self.report_path),
+            "exit_code": self.exit_code,
+            "recordings": int(len(self.tables["recordings"])),
+            "trials": int(len(self.tables["trials"])),
+            "failures": self.tables["failures"].to_dict(orient="records"),
+            "cutoff_hz": self.extras.get("cutoff_hz"),
+            "cache": self.provenance.get("cache"),
+        }
+
+
+class _MemoryCache(UnitCache):
+    """The unit cache of a run without an output folder (nothing is reused between runs)."""
+
+    def __init__(self):
+        super().__init__(root=None)
+        self._store: dict = {}
+
+    def get(self, kind, key):
+        if (kind, key) in self._store:
+            self.hits[kind] = self.hits.get(kind, 0) + 1
+            return self._store[(kind, key)]
+        self.misses[kind] = self.misses.get(kind, 0) + 1
+        return self.MISSING
+
+    def put(self, kind, key, value):
+        self._store[(kind, key)] = value
+
+    def keys(self, kind):
+        return {k for (c, k) in self._store if c == kind}
+
+    def clear(self):
+        self._store.clear()
+
+
+# ------------------------------------------------------------------------------------- progress
+
+
+class Progress:
+    """Progress over the units of a run: a rich bar on a terminal, plain log lines otherwise.
+
+    ``mode``: ``"auto"`` (rich when stderr is a terminal), ``"rich"``, ``"plain"`` or ``"none"``.
+    Everything goes to stderr so stdout stays clean (``--json``).
+    """
+
+    def __init__(self, mode="auto", *, stream=None):
+        check_option("progress", mode, ("auto", "rich", "plain", "none", None))
+        self.stream = stream if stream is not None else sys.stderr
+        if mode == "auto":
+            mode = "rich" if getattr(self.stream, "isatty", lambda: False)() else "plain"
+        self.mode = mode or "none"
+        self._bar = None
+        self._tasks: dict = {}
+        if self.mode == "rich":
+            from rich.console import Console
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress as RichProgress, TextColumn, TimeElapsedColumn
+
+            self._bar = RichProgress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                                     TimeElapsedColumn(), console=Console(file=self.stream), transient=False)
+            self._bar.start()
+
+    def stage(self, name: str, total: int) -> None:
+        if self.mode == "rich":
+            self._tasks[name] = self._bar.add_task(name, total=total)
+        self._counts = getattr(self, "_counts", {})
+        self._counts[name] = [0, total]
+        self.log(f"{name}: {total} unit(s)")
+
+    def advance(self, name: str, unit: str, status: str) -> None:
+        done = self._counts[name]
+        done[0] += 1
+        if self.mode == "rich":
+            self._bar.update(self._tasks[name], advance=1)
+        elif self.mode == "plain":
+            self._write(f"{name} {done[0]}/{done[1]} {unit}: {status}")
+
+    def log(self, message: str) -> None:
+        if self.mode == "rich":
+            self._bar.console.log(message)
+        elif self.mode == "plain":
+            self._write(message)
+
+    def warn(self, message: str) -> None:
+        if self.mode == "rich":
+            self._bar.console.log(f"[yellow]{message}[/yellow]")
+        elif self.mode != "none":
+            self._write(f"warning: {message}")
+
+    def _write(self, message: str) -> None:
+        print(f"synergysim: {message}", file=self.stream, flush=True)
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.stop()
+            self._bar = None
+
+
+# ------------------------------------------------------------------------------------ executors
+
+
+class _SerialExecutor:
+    description = {"mode": "serial"}
+
+    def run(self, function, calls):
+        for unit_id, args in calls:
+            yield unit_id, function(*args)
+
+    def close(self):
+        pass
+
+
+class _DaskExecutor:
+    """Units on Dask distributed: a LocalCluster of ``workers`` processes, or a running scheduler."""
+
+    def __init__(self, *, workers=None, scheduler=None):
+        logging.getLogger("distributed").setLevel(logging.WARNING)
+        from distributed import Client, LocalCluster
+
+        self._cluster = None
+        if scheduler is not None:
+            try:
+                self.client = Client(scheduler, timeout="20s")
+            except (OSError, TimeoutError, ValueError) as error:
+                raise InputError("--scheduler", f"cannot connect to the Dask scheduler at {scheduler}: {error}") from None
+            self.description = {"mode": "dask-scheduler", "scheduler": str(scheduler),
+                                "workers": len(self.client.scheduler_info().get("workers", {}))}
+        else:
+            self._cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
+                                         host="127.0.0.1", dashboard_address=None)
+            self.client = Client(self._cluster)
+            self.description = {"mode": "dask-local-cluster", "workers": int(workers)}
+
+    def run(self, function, calls):
+        from distributed import as_completed
+
+        futures = {}
+        for unit_id, args in calls:
+            futures[self.client.submit(function, *args, pure=False)] = unit_id
+        for future in as_completed(futures):
+            yield futures[future], future.result()
+
+    def close(self):
+        self.client.close()
+        if self._cluster is not None:
+            self._cluster.close()
+
+
+def _executor(workers, scheduler):
+    if workers is not None and scheduler is not None:
+        raise InputError("--workers", "give either --workers (a local cluster) or --scheduler (an existing one), not both")
+    if workers is None and scheduler is None:
+        return _SerialExecutor()
+    if workers is not None and int(workers) < 1:
+        raise InputError("--workers", f"must be at least 1, got {workers}")
+    return _DaskExecutor(workers=workers, scheduler=scheduler)
+
+
+def _run_units(kind, units, function, *, executor, cache, progress, counts):
+    """Run ``units`` (list of (unit_id, key, args)); cached ones are reused, the rest computed and
+    cached as each finishes. Returns unit_id -> result."""
+    results = {}
+    pending = []
+    progress.stage(kind, len(units))
+    for unit_id, key, args in units:
+        value = cache.get(kind, key)
+        if value is UnitCache.MISSING:
+            pending.append((unit_id, key, args))
+        else:
+            results[unit_id] = value
+            counts[kind]["cached"] += 1
+            progress.advance(kind, unit_id, "cached")
+    keys = {unit_id: key for unit_id, key, _ in pending}
+    for unit_id, value in executor.run(function, [(unit_id, args) for unit_id, _, args in pending]):
+        results[unit_id] = value
+        counts[kind]["computed"] += 1
+        if "failure" not in value:
+            cache.put(kind, keys[unit_id], value)
+            seconds = value.get("seconds")
+            progress.advance(kind, unit_id, "computed" if seconds is None else f"computed ({seconds:.2f} s)")
+        else:
+            progress.advance(kind, unit_id, f"failed ({value['failure']['reason']})")
+    return results
+
+
+# ---------------------------------------------------------------------------------------- run
+
+
+def _frame(rows, columns=None) -> pd.DataFrame:
+    frame = pd.DataFrame(rows, columns=columns) if rows else pd.DataFrame(columns=columns or [])
+    return frame
+
+
+def _sort(frame: pd.DataFrame, by) -> pd.DataFrame:
+    by = [c for c in by if c in frame.columns]
+    if not by or frame.empty:
+        return frame.reset_index(drop=True)
+    return frame.sort_values(by, kind="mergesort").reset_index(drop=True)
+
+
+def run_study(path, config=None, *, out=None, workers=None, scheduler=None, resume=False, progress="auto") -> StudyResult:
+    """Run the whole pipeline over the study folder ``path``.
+
+    Parameters
+    ----------
+    path : path
+        Study folder (the Leeds layout ``<Position>/<angle>deg/<subject>/<subject>_<angle>deg.csv``
+        or any folder of recordings the readers know).
+    config : dict or path, optional
+        Full or partial configuration (sections of options) or a TOML file; defaults for the rest
+        (see :mod:`synergysim.study.config`).
+    out : path, optional
+        Output folder: tables (Parquet + CSV), ``figures/``, ``config.toml``, ``provenance.json``,
+        ``report.html``, and the unit cache. Without it nothing is written.
+    workers : int, optional
+        Run the units on a local Dask cluster of this many worker processes (loopback only).
+    scheduler : str, optional
+        Address of a running Dask scheduler to run the units on (workers must see the study folder).
+    resume : bool
+        Reuse the units cached in ``out`` by an earlier (possibly killed) run; without it the cache
+        is cleared and every unit computed again. A unit is reused only when its input bytes and
+        the configuration it depends on are unchanged.
+    progress : {"auto", "rich", "plain", "none"}
+        Progress display on stderr.
+
+    Returns
+    -------
+    StudyResult
+        ``exit_code`` 0 when every recording was analysed, 3 when some failed (listed in the
+        ``failures`` table). A study with no usable recording raises :class:`InputError`.
+    """
+    started_clock = time.perf_counter()
+    started = utc_now()
+    config = as_config(config)
+    root = Path(path)
+    if not root.exists():
+        raise InputError(root, "the study folder does not exist")
+    if not root.is_dir():
+        raise InputError(root, "the study must be a folder of recordings")
+    files = stages.find_recordings(root)
+    if not files:
+        raise InputError(root, f"no recording files found (looked for {', '.join(stages.RECORDING_EXTENSIONS)})")
+    out = None if out is None else Path(out)
+    if out is not None:
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as error:
+            raise InputError(out, f"cannot create the output folder: {error.strerror or error}") from None
+        cache = UnitCache(out / "cache")
+        if not resume:
+            cache.clear()
+    else:
+        cache = _MemoryCache()
+    progress = progress if isinstance(progress, Progress) else Progress(progress)
+    counts = {kind: {"cached": 0, "computed": 0} for kind in ("recording", "activations", "trial")}
+    executor = None
+    try:
+        relative = {f.relative_to(root).as_posix(): f for f in files}
+        hashes = {rel: file_sha256(f) for rel, f in relative.items()}
+        executor = _executor(workers, scheduler)
+        progress.log(f"study {root}: {len(relative)} file(s); execution {executor.description['mode']}")
+        tables, extras = _pipeline(root, relative, hashes, config, executor=executor, cache=cache,
+                                   progress=progress, counts=counts, out=out)
+    finally:
+        if executor is not None:
+            executor.close()
+        progress.close()
+    finished = utc_now()
+    provenance = build_provenance(study=root, config=config, input_hashes=hashes, started=started,
+                                  finished=finished, execution=executor.description, cache=counts)
+    provenance["wall_time_s"] = round(time.perf_counter() - started_clock, 3)
+    exit_code = EXIT_SOME_FAILED if len(tables["failures"]) else EXIT_OK
+    from synergysim.report.figures import study_figures
+
+    figures = study_figures(tables, extras, config=config)
+    result = StudyResult(tables=tables, figures=figures, provenance=provenance, config=config, out=out,
+                         exit_code=exit_code, extras=extras)
+    if out is not None:
+        result.report_path = _write_outputs(out, result)
+    return result
+
+
+def _pipeline(root, relative, hashes, config, *, executor, cache, progress, counts, out):
+    failures: list[dict] = []
+    # 1. recording units: read, localise trials
+    recording_config = {"reading": config["reading"], "trials": config["trials"], "report": {"dpi": config["report"]["dpi"]}}
+    recording_section = section_hash(recording_config, "reading", "trials", "report")
+    units = []
+    for rel, file in relative.items():
+        key = text_sha256("recording", stages.UNIT_VERSION, rel, hashes[rel], recording_section)
+        units.append((rel, key, (str(file), str(root), recording_config)))
+    recording_results = _run_units("recording", units, stages.recording_unit, executor=executor, cache=cache,
+                                   progress=progress, counts=counts)
+    good = {}
+    for rel in relative:
+        value = recording_results[rel]
+        if "failure" in value:
+            failures.append({"file": rel, "stage": value["failure"]["stage"], "reason": value["failure"]["reason"]})
+            progress.warn(f"{rel}: {value['failure']['reason']}")
+        else:
+            good[rel] = value
+    if not good:
+        if out is not None:
+            write_table(out, "failures", _frame(failures, FAILURE_COLUMNS))
+        listed = "; ".join(f"{f['file']}: {f['reason']}" for f in failures[:3])
+        raise InputError(root, f"no usable recording ({len(failures)} file(s) failed: {listed})")
+
+    # 2. activations, study level
+    activation_key = text_sha256("activations", stages.UNIT_VERSION,
+                                 *sorted(units[i][1] for i, (rel, _, _) in enumerate(units) if rel in good),
+                                 section_hash(config, "reading", "trials", "activations"))
+    progress.stage("activations", 1)
+    activations = cache.get("activations", activation_key)
+    if activations is UnitCache.MISSING:
+        activations = stages.study_activations({rel: str(relative[rel]) for rel in good},
+                                               {rel: good[rel]["trials"] for rel in good}, str(root), config)
+        cache.put("activations", activation_key, activations)
+        counts["activations"]["computed"] += 1
+        progress.advance("activations", "study", "computed")
+    else:
+        counts["activations"]["cached"] += 1
+        progress.advance("activations", "study", "cached")
+    for rel, reason in activations["failures"].items():
+        failures.append({"file": rel, "stage": "activations", "reason": reason})
+        good.pop(rel, None)
+    activation_table = _sort(activations["table"], ["recording", "trial", "muscle"])
+
+    # 3. trial units: torque of the natural pattern, evolved patterns
+    trial_config = {"model": config["model"], "torque": config["torque"], "evolve": config["evolve"]}
+    trial_section = section_hash(trial_config, "model", "torque", "evolve")
+    trial_units = []
+    for (rel, trial), group in activation_table.groupby(["recording", "trial"], sort=True):
+        first = group.iloc[0]
+        activations_dict = {str(m): float(a) for m, a in zip(group["muscle"], group["activation"])}
+        payload = {"recording": rel, "subject": first["subject"], "knee_angle_deg": float(first["knee_angle_deg"]),
+                   "position": first.get("position"), "trial": int(trial), "activations": activations_dict}
+        unit_id = f"{rel}#{int(trial)}"
+        key = text_sha256("trial", stages.UNIT_VERSION, unit_id, json.dumps(payload, sort_keys=True, default=str), trial_section)
+        trial_units.append((unit_id, key, (payload, trial_config)))
+    trial_results = _run_units("trial", trial_units, stages.trial_unit, executor=executor, cache=cache,
+                               progress=progress, counts=counts)
+    rows = {name: [] for name in ("torques", "torque_muscles", "evolved", "comparison")}
+    for unit_id, _, _ in trial_units:
+        value = trial_results[unit_id]
+        for name in rows:
+            rows[name].extend(value.get(name, []))
+        if "failure" in value:
+            rel = unit_id.rsplit("#", 1)[0]
+            failures.append({"file": rel, "stage": value["failure"]["stage"],
+                             "reason": f"trial {unit_id.rsplit('#', 1)[1]}: {value['failure']['reason']}"})
+    keys = ["recording", "trial"]
+    torques = _sort(_frame(rows["torques"]), [*keys, "method"])
+    tables = {
+        "recordings": _sort(_frame([v["recording"] for v in good.values()]), ["recording"]),
+        "trials": _sort(_frame([row for v in good.values() for row in v["trials"]]), keys),
+        "activations": activation_table,
+        "torques": torques,
+        "torque_muscles": _sort(_frame(rows["torque_muscles"]), [*keys, "muscle"]),
+        "evolved": _sort(_frame(rows["evolved"]), [*keys, "run", "muscle"]),
+        "comparison": _sort(_frame(rows["comparison"]), [*keys, "run"]),
+    }
+    if not tables["recordings"].empty:
+        tables["recordings"]["sha256"] = tables["recordings"]["recording"].map(hashes)
+
+    # 4. study-level analyses (cheap; from the tables above)
+    progress.log("study-level analyses: correlations, synergies, sub-maximal trials")
+    analyses = stages.study_analyses(tables, config)
+    for name, reason in analyses.pop("failures", {}).items():
+        failures.append({"file": "(study)", "stage": name, "reason": reason})
+    tables.update(analyses)
+    tables["failures"] = _sort(_frame(failures, FAILURE_COLUMNS), ["file", "stage"])
+    extras = {
+        "cutoff_hz": activations.get("cutoff_hz"),
+        "spectrum": activations.get("spectrum"),
+        "quality": activations.get("quality"),
+        "localisation_png": {rel: v.get("localisation_png") for rel, v in good.items()},
+        "study": str(root),
+        "unit_seconds": {"recording": {rel: v.get("seconds") for rel, v in good.items()}},
+    }
+    return tables, extras
+
+
+def _write_outputs(out: Path, result: StudyResult) -> Path:
+    """Tables, figures, config, provenance and the report, each written atomically."""
+    from synergysim.report import write_report
+    from synergysim.report.figures import figure_png
+
+    for name, table in result.tables.items():
+        write_table(out, name, table)
+    figures_dir = out / "figures"
+    figures_dir.mkdir(exist_ok=True)
+    dpi = int(result.config["report"]["dpi"])
+    written = {}
+    for name, figure in result.figures.items():
+        written[name] = atomic_write_bytes(figures_dir / f"{name}.png", figure_png(figure, dpi=dpi))
+    for rel, png in result.extras.get("localisation_png", {}).items():
+        if png:
+            atomic_write_bytes(figures_dir / "localisation" / (rel.replace("/", "__") + ".png"), png)
+    extras = {k: v for k, v in result.extras.items() if k in ("cutoff_hz", "study")}
+    atomic_write_json(out / "extras.json", extras)
+    atomic_write_text(out / "config.toml", to_toml(result.config))
+    atomic_write_json(out / "provenance.json", result.provenance)
+    return write_report(out)

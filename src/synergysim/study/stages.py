@@ -1,0 +1,419 @@
+"""The units of work of a study run, as plain functions of picklable arguments.
+
+The science lives elsewhere (:mod:`synergysim.io`, :mod:`synergysim.emg`,
+:mod:`synergysim.synergies`, :mod:`synergysim.model`, :mod:`synergysim.protocol`,
+:mod:`synergysim.evolve`); these functions only call it with the configured options and turn the
+answers into rows of tidy tables. Unit functions run on Dask workers as well as in-process, so
+they take paths and plain values, import what they need, and return plain dicts.
+
+Units and what they depend on:
+
+- **recording unit** (per input file): read, localise the trials, draw the localisation figure;
+  depends on the file's bytes and the ``reading``, ``trials`` sections.
+- **activations** (study level): the paper's cut-off frequency is study-wide (the spectrum averaged
+  over all recordings) and normalisation is per subject across recordings, so the activations of
+  all trials are computed together from the recordings and their localised trials.
+- **trial unit** (per trial): knee torque of the natural activations and the evolved patterns
+  that reproduce it; depends on the trial's activations and the ``model``, ``torque``, ``evolve``
+  sections.
+"""
+
+from __future__ import annotations
+
+import functools
+import io
+import json
+import time
+import traceback
+import zlib
+from pathlib import Path
+
+import numpy as np
+
+from synergysim.errors import InputError
+from synergysim.recording import CANONICAL_MUSCLES
+
+#: Bumped when a unit's output changes meaning, so old cache entries are not reused.
+UNIT_VERSION = "1"
+
+
+#: What the pipeline calls in the other packages (module, name).
+REQUIRED = (
+    ("synergysim.io", "read"), ("synergysim.emg.trials", "locate_recording_activity"),
+    ("synergysim.emg.activations", "compute_activations"), ("synergysim.emg.analysis", "muscle_angle_correlations"),
+    ("synergysim.emg.analysis", "flag_submaximal"), ("synergysim.synergies", "extract_synergies"),
+    ("synergysim.model", "build_knee_model"), ("synergysim.protocol", "isometric_knee_torque"),
+    ("synergysim.evolve", "evolve_activations"),
+)
+
+
+def missing_stages() -> list[str]:
+    """The functions of other packages the pipeline needs that are not importable (empty when complete)."""
+    import importlib
+
+    missing = []
+    for module_name, name in REQUIRED:
+        try:
+            getattr(importlib.import_module(module_name), name)
+        except (ImportError, AttributeError):
+            missing.append(f"{module_name}.{name}")
+    return missing
+
+
+def _options(section: dict, *drop: str) -> dict:
+    """Config options as keyword arguments: lists back to tuples, unset (None) options left out."""
+    return {k: (tuple(v) if isinstance(v, list) else v) for k, v in section.items() if k not in drop and v is not None}
+
+
+def find_recordings(root: Path) -> list[Path]:
+    """The recording files of a study folder (sorted; hidden files and the ground truth skipped)."""
+    from synergysim.io.study import study_files
+
+    return study_files(Path(root))
+
+
+def read_recording(path: Path, root: Path, reading: dict):
+    """Read one study file, with subject, knee angle and position from its place in the study layout
+    (:func:`synergysim.io.study.condition_of`), or from the file itself when the layout does not say."""
+    from dataclasses import replace
+
+    from synergysim.io import read
+    from synergysim.io.study import condition_of
+
+    path, root = Path(path), Path(root)
+    recording = read(path, **_options(reading))
+    try:
+        condition = condition_of(path, root)
+    except InputError:
+        if recording.subject is None or recording.knee_angle_deg is None:
+            raise
+        return recording
+    return replace(recording, **condition)
+
+
+def _failure(stage: str, error: BaseException) -> dict:
+    if isinstance(error, InputError):
+        reason = error.reason
+    else:
+        reason = f"{type(error).__name__}: {error}"
+    return {"failure": {"stage": stage, "reason": reason, "traceback": None if isinstance(error, InputError) else traceback.format_exc()}}
+
+
+def recording_unit(path: str, root: str, config: dict) -> dict:
+    """Read one recording and localise its trials (a unit of work; runs on any worker).
+
+    Returns ``{"recording": row, "trials": [rows], "localisation_png": bytes | None, "seconds"}``
+    or ``{"failure": {"stage", "reason"}}``.
+    """
+    started = time.perf_counter()
+    path, root = Path(path), Path(root)
+    relative = path.relative_to(root).as_posix()
+    try:
+        recording = read_recording(path, root, config["reading"])
+    except Exception as error:  # a file that cannot be read is a failure row, not a crash
+        return _failure("read", error)
+    try:
+        from synergysim.emg.trials import locate_recording_activity
+
+        localisation = locate_recording_activity(recording, **_options(config["trials"]))
+        trials = list(localisation.trials)
+        if not trials:
+            raise InputError(path, "no contraction found (no trial localised)")
+    except Exception as error:
+        return _failure("trials", error)
+    png = None
+    try:
+        png = _localisation_png(recording, localisation, dpi=int(config["report"]["dpi"]))
+    except Exception:  # a figure that cannot be drawn does not fail the recording
+        png = None
+    row = {
+        "recording": relative,
+        "subject": recording.subject,
+        "knee_angle_deg": recording.knee_angle_deg,
+        "position": recording.position,
+        "format": recording.format,
+        "rate_hz": recording.rate_hz,
+        "n_samples": recording.n_samples,
+        "duration_s": recording.duration_s,
+        "muscles": ",".join(recording.muscles),
+        "n_trials": len(trials),
+        "snr_db": float(localisation.snr_db),
+    }
+    trial_rows = [
+        {"recording": relative, "subject": recording.subject, "knee_angle_deg": recording.knee_angle_deg,
+         "position": recording.position, "trial": t.index, "start_s": t.start_s, "end_s": t.end_s,
+         "centre_s": t.centre_s}
+        for t in trials
+    ]
+    return {"recording": row, "trials": trial_rows, "localisation_png": png,
+            "seconds": time.perf_counter() - started}
+
+
+def _figure_png(figure, *, dpi: int) -> bytes:
+    import matplotlib.pyplot as plt
+
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png", dpi=dpi, bbox_inches="tight")
+    plt.close(figure)
+    return buffer.getvalue()
+
+
+def _localisation_png(recording, localisation, *, dpi: int) -> bytes | None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from synergysim.report.figures import trial_localisation_figure
+
+    figure = trial_localisation_figure(recording, localisation)
+    return _figure_png(figure, dpi=dpi)
+
+
+def study_activations(files: dict[str, str], trials: dict[str, list[dict]], root: str, config: dict) -> dict:
+    """Activations of every trial of the study (study-wide cut-off, per-subject normalisation).
+
+    ``files``: recording id -> path; ``trials``: recording id -> trial rows. Returns
+    ``{"table": DataFrame, "cutoff_hz", "spectrum": {"frequencies_hz", "amplitude"} | None,
+    "quality": DataFrame | None, "failures": {recording id: reason}}``.
+    """
+    from synergysim.emg.activations import compute_activations
+    from synergysim.emg.trials import Trial
+
+    recordings = []
+    trial_map = {}
+    failures = {}
+    for recording_id, path in files.items():
+        try:
+            recording = read_recording(Path(path), Path(root), config["reading"])
+        except Exception as error:
+            failures[recording_id] = _failure("activations", error)["failure"]["reason"]
+            continue
+        recordings.append(recording)
+        trial_map[str(recording.source)] = [
+            Trial(index=row["trial"], start_s=row["start_s"], end_s=row["end_s"], centre_s=row["centre_s"])
+            for row in trials[recording_id]
+        ]
+    options = _options(config["activations"])
+    result = compute_activations(recordings, trials=trial_map, **options)
+    table = result.table.copy()
+    by_source = {str(Path(path)): recording_id for recording_id, path in files.items()}
+    table["recording"] = table["recording"].map(lambda s: by_source.get(str(Path(s)), s))
+    cutoff = getattr(result, "cutoff", None)
+    spectrum = None
+    if cutoff is not None:
+        spectrum = {"frequencies_hz": np.asarray(cutoff.frequencies_hz), "amplitude": np.asarray(cutoff.amplitude),
+                    "threshold": float(cutoff.threshold)}
+    return {
+        "table": table,
+        "cutoff_hz": getattr(result, "cutoff_hz", None),
+        "spectrum": spectrum,
+        "quality": getattr(result, "quality", None),
+        "failures": failures,
+    }
+
+
+# ----------------------------------------------------------------------------------------- trials
+
+
+@functools.lru_cache(maxsize=4)
+def _knee_model(model_json: str):
+    """The knee model of a ``model`` config section, built once per process."""
+    options = json.loads(model_json)
+    path = options.pop("path", "") or None
+    if path:
+        from synergysim.model import load_model
+
+        return load_model(path, hip_flexion_deg=options.get("hip_flexion_deg", 0.0), ankle_deg=options.get("ankle_deg", 0.0))
+    from synergysim.model import build_knee_model
+
+    return build_knee_model(**_options(options))
+
+
+@functools.lru_cache(maxsize=4)
+def _torque_surface(model_json: str):
+    """The fast vectorised torque evaluator of the knee model (what the searches call)."""
+    import synergysim.protocol as protocol
+
+    for name in ("TorqueSurface", "StaticTorqueEvaluator", "TorqueEvaluator", "FastTorque"):
+        evaluator = getattr(protocol, name, None)
+        if evaluator is not None:
+            return evaluator(_knee_model(model_json))
+    raise ImportError("synergysim.protocol has no fast torque evaluator (TorqueSurface) yet")
+
+
+def unit_seed(base_seed: int, unit_id: str) -> int:
+    """A seed for one unit, fixed by the base seed and the unit's id (not by the order units run)."""
+    return (int(base_seed) * 1_000_003 + zlib.crc32(unit_id.encode())) % (2**31 - 1)
+
+
+def natural_vector(activations: dict) -> np.ndarray:
+    """Activations in CANONICAL_MUSCLES order; muscles not recorded are 0 (passive)."""
+    return np.array([float(np.clip(activations.get(m, 0.0), 0.0, 1.0)) for m in CANONICAL_MUSCLES])
+
+
+def trial_unit(trial: dict, config: dict) -> dict:
+    """Knee torque of one trial's natural activations and the evolved patterns with the same torque.
+
+    ``trial``: ``{"recording", "subject", "knee_angle_deg", "position", "trial", "activations": {muscle: value}}``.
+    """
+    started = time.perf_counter()
+    unit_id = f"{trial['recording']}#{trial['trial']}"
+    keys = {k: trial[k] for k in ("recording", "subject", "knee_angle_deg", "position", "trial")}
+    model_json = json.dumps(config["model"], sort_keys=True)
+    angle = float(trial["knee_angle_deg"])
+    natural = natural_vector(trial["activations"])
+    try:
+        from synergysim.protocol import isometric_knee_torque
+
+        model = _knee_model(model_json)
+        natural_dict = dict(zip(CANONICAL_MUSCLES, natural.tolist()))
+        torque_rows, muscle_rows = [], []
+        methods = ["static", "counter-torque"] if config["torque"]["method"] == "both" else [config["torque"]["method"]]
+        target_torque = None
+        for method in methods:
+            if method == "static":
+                result = isometric_knee_torque(model, angle, natural_dict)
+                torque_rows.append({**keys, "method": "static", "muscle_torque_nm": float(result.knee_torque_nm),
+                                    "gravity_moment_nm": float(result.gravity_moment_nm), "counter_torque_nm": float("nan")})
+                for contribution in result.muscles:
+                    muscle_rows.append({**keys, "muscle": contribution.muscle, "activation": float(contribution.activation),
+                                        "moment_arm_m": float(contribution.moment_arm_m),
+                                        "tendon_force_n": float(contribution.tendon_force_n),
+                                        "fibre_length_m": float(contribution.fibre_length_m),
+                                        "torque_nm": float(contribution.torque_nm)})
+            else:
+                from synergysim.protocol import counter_torque_protocol
+
+                result = counter_torque_protocol(model, angle, natural_dict, search=config["torque"]["counter_torque_search"])
+                torque_rows.append({**keys, "method": "counter-torque", "muscle_torque_nm": float(result.muscle_torque_nm),
+                                    "gravity_moment_nm": float(result.gravity_moment_nm),
+                                    "counter_torque_nm": float(result.counter_torque_nm)})
+            if target_torque is None:
+                target_torque = torque_rows[-1]["muscle_torque_nm"]
+    except Exception as error:
+        return _failure("torque", error)
+    try:
+        evolved_rows, comparison_rows = _evolve_trial(keys, unit_id, angle, natural, target_torque, model_json, config)
+    except Exception as error:
+        failure = _failure("evolve", error)
+        failure["torques"], failure["torque_muscles"] = torque_rows, muscle_rows
+        return failure
+    return {"torques": torque_rows, "torque_muscles": muscle_rows, "evolved": evolved_rows,
+            "comparison": comparison_rows, "seconds": time.perf_counter() - started}
+
+
+def _evolve_trial(keys, unit_id, angle, natural, target_torque, model_json, config):
+    """Evolved patterns for one trial (``runs`` seeds) and their comparison with the natural one."""
+    from synergysim.evolve import compare_patterns, evolve_activations
+
+    options = dict(config["evolve"])
+    solver = options.pop("solver")
+    runs = int(options.pop("runs"))
+    base_seed = int(options.pop("seed"))
+    surface = _torque_surface(model_json)
+    evolved_rows, comparison_rows = [], []
+    for run in range(1, runs + 1):
+        seed = unit_seed(base_seed + run - 1, unit_id)
+        outcome = evolve_activations(surface, angle_deg=angle, target_torque_nm=target_torque,
+                                     natural_activations=natural, solver=solver, seed=seed, **_options(options))
+        pattern = np.asarray(outcome.activations, dtype=float)
+        evolved_torque = float(outcome.knee_torque_nm)
+        comparison = compare_patterns(natural, pattern, natural_torque_nm=target_torque, evolved_torque_nm=evolved_torque)
+        comparison_rows.append({
+            **keys, "solver": solver, "run": run, "seed": seed, "target_torque_nm": float(target_torque),
+            "evolved_torque_nm": evolved_torque,
+            "torque_error_pct": 100.0 * float(outcome.torque_error),
+            "fitness": float(outcome.fitness),
+            "resting_angle_deg": float(outcome.resting_angle_deg),
+            "equilibrium_stable": bool(outcome.info.get("equilibrium_stable", True)),
+            "n_evaluations": int(outcome.n_evaluations),
+            "cosine_similarity": float(comparison["cosine"]),
+            "pearson_r": float(comparison["pearson_r"]),
+            "mean_absolute_difference": float(comparison["mean_absolute_difference"]),
+            "quadriceps_share_natural": float(comparison["quadriceps_share"]["natural"]),
+            "quadriceps_share_evolved": float(comparison["quadriceps_share"]["evolved"]),
+        })
+        for index, muscle in enumerate(CANONICAL_MUSCLES):
+            evolved_rows.append({**keys, "solver": solver, "run": run, "muscle": muscle,
+                                 "natural": float(natural[index]), "evolved": float(pattern[index]),
+                                 "difference": float(pattern[index] - natural[index])})
+    return evolved_rows, comparison_rows
+
+
+# ------------------------------------------------------------------------------ study analyses
+
+
+def study_analyses(tables: dict, config: dict) -> dict:
+    """Muscle-angle correlations, synergies and sub-maximal trials from the run's tables.
+
+    Returns tables ``correlations``, ``synergies``, ``submaximal`` (and ``failures``: analysis ->
+    reason for an analysis that could not be done, e.g. too few trials).
+    """
+    import pandas as pd
+
+    results: dict = {"failures": {}}
+    activations = tables["activations"]
+    try:
+        from synergysim.emg.analysis import muscle_angle_correlations
+
+        results["correlations"] = muscle_angle_correlations(activations, **_options(config["correlations"]))
+    except Exception as error:
+        results["correlations"] = pd.DataFrame(columns=["subject", "muscle", "r", "p", "n"])
+        results["failures"]["correlations"] = _failure("correlations", error)["failure"]["reason"]
+    try:
+        results["synergies"], results["synergy_vaf"] = synergy_tables(activations, config["synergies"])
+    except Exception as error:
+        results["synergies"] = pd.DataFrame(columns=SYNERGY_COLUMNS)
+        results["synergy_vaf"] = pd.DataFrame(columns=SYNERGY_VAF_COLUMNS)
+        results["failures"]["synergies"] = _failure("synergies", error)["failure"]["reason"]
+    try:
+        results["submaximal"] = submaximal_table(tables["torques"], activations, config["submaximal"])
+    except Exception as error:
+        results["submaximal"] = pd.DataFrame(columns=["recording", "subject", "knee_angle_deg", "trial", "submaximal"])
+        results["failures"]["submaximal"] = _failure("submaximal", error)["failure"]["reason"]
+    return results
+
+
+def activation_matrix(activations, *, subject=None):
+    """Trials x muscles matrix of activations (rows sorted by recording and trial)."""
+    table = activations if subject is None else activations[activations["subject"] == subject]
+    wide = table.pivot_table(index=["recording", "trial"], columns="muscle", values="activation", aggfunc="first")
+    muscles = [m for m in CANONICAL_MUSCLES if m in wide.columns] + [m for m in wide.columns if m not in CANONICAL_MUSCLES]
+    return wide[muscles].sort_index()
+
+
+SYNERGY_COLUMNS = ["scope", "n_synergies", "synergy", "muscle", "weight", "vaf"]
+SYNERGY_VAF_COLUMNS = ["scope", "n_synergies", "vaf", "min_muscle_vaf", "chosen"]
+
+
+def synergy_tables(activations, options: dict):
+    """NMF synergies of the activation table (trials x muscles), pooled and per subject.
+
+    Returns ``(synergies, synergy_vaf)``: one row per synergy and muscle (weights of the chosen
+    number), and the VAF of every number of synergies tried.
+    """
+    import pandas as pd
+    from synergysim.synergies import extract_synergies
+
+    rows, vaf_rows = [], []
+    scopes = [("pooled", None)] + [(str(s), s) for s in sorted(activations["subject"].dropna().unique())]
+    for scope, subject in scopes:
+        matrix = activation_matrix(activations, subject=subject).dropna()
+        if len(matrix) < 2:
+            continue
+        result = extract_synergies(matrix, **_options(options))
+        for index, synergy in enumerate(np.asarray(result.weights), start=1):
+            for muscle, weight in zip(result.muscles, synergy):
+                rows.append({"scope": scope, "n_synergies": int(result.n_synergies), "synergy": index,
+                             "muscle": str(muscle), "weight": float(weight), "vaf": float(result.vaf)})
+        for row in result.vaf_by_rank.itertuples():
+            vaf_rows.append({"scope": scope, "n_synergies": int(row.n_synergies), "vaf": float(row.vaf),
+                             "min_muscle_vaf": float(row.min_muscle_vaf), "chosen": int(row.n_synergies) == int(result.n_synergies)})
+    return pd.DataFrame(rows, columns=SYNERGY_COLUMNS), pd.DataFrame(vaf_rows, columns=SYNERGY_VAF_COLUMNS)
+
+
+def submaximal_table(torques, activations, options: dict):
+    """Sub-maximal trials flagged from the knee torque of each trial (the paper's Fig. 9)."""
+    from synergysim.emg.analysis import flag_submaximal
+
+    static = torques[torques["method"] == torques["method"].iloc[0]] if len(torques) else torques
+    return flag_submaximal(static, **_options(options))

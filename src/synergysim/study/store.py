@@ -1,0 +1,158 @@
+"""The results store: atomic writes, tidy tables (Parquet, CSV copies of the small ones), the unit cache.
+
+Every file is written to a temporary file in the same folder and renamed over the target
+(``os.replace``), so a run killed at any moment leaves either the old file or the new one, never a
+half-written one. The unit cache keeps one pickle per finished unit under ``OUT/cache/<kind>/``,
+named by the unit's key (hash of its input bytes and of the configuration sections it depends on).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import os
+import pickle
+import tempfile
+from pathlib import Path
+
+import pandas as pd
+
+#: Tables with at most this many rows also get a CSV copy beside the Parquet file.
+CSV_MAX_ROWS = 50_000
+
+#: The tables of a study run, in the order the report lists them.
+TABLES = ("recordings", "trials", "activations", "torques", "torque_muscles", "evolved", "comparison",
+          "correlations", "synergies", "synergy_vaf", "submaximal", "failures")
+
+
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+#: Permissions of written files: what ``open`` would give (0o666 less the umask), not mkstemp's 0o600.
+_FILE_MODE = 0o666 & ~_umask()
+
+
+def atomic_write_bytes(path, data: bytes) -> Path:
+    """Write ``data`` to ``path`` through a temporary file in the same folder and a rename."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        os.chmod(temporary, _FILE_MODE)
+        with os.fdopen(handle, "wb") as stream:
+            stream.write(data)
+            stream.flush()
+            os.fsync(stream.fileno())
+        os.replace(temporary, path)
+    except BaseException:
+        try:
+            os.unlink(temporary)
+        except FileNotFoundError:
+            pass
+        raise
+    return path
+
+
+def atomic_write_text(path, text: str) -> Path:
+    return atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def atomic_write_json(path, document) -> Path:
+    return atomic_write_text(path, json.dumps(document, indent=2, sort_keys=False, default=str, allow_nan=True) + "\n")
+
+
+def file_sha256(path, *, chunk_bytes: int = 1 << 20) -> str:
+    """sha256 (hex) of a file's bytes."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as stream:
+        while block := stream.read(chunk_bytes):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def text_sha256(*parts: str) -> str:
+    digest = hashlib.sha256()
+    for part in parts:
+        digest.update(part.encode())
+        digest.update(b"\0")
+    return digest.hexdigest()
+
+
+def write_table(out, name: str, table: pd.DataFrame, *, csv_max_rows: int = CSV_MAX_ROWS) -> Path:
+    """Write ``OUT/<name>.parquet`` (and ``OUT/<name>.csv`` when small), atomically."""
+    out = Path(out)
+    table = table.reset_index(drop=True)
+    buffer = io.BytesIO()
+    table.to_parquet(buffer, index=False)
+    path = atomic_write_bytes(out / f"{name}.parquet", buffer.getvalue())
+    csv_path = out / f"{name}.csv"
+    if len(table) <= csv_max_rows:
+        atomic_write_text(csv_path, table.to_csv(index=False))
+    elif csv_path.exists():
+        csv_path.unlink()
+    return path
+
+
+def read_table(out, name: str) -> pd.DataFrame:
+    """A table written by :func:`write_table`."""
+    return pd.read_parquet(Path(out) / f"{name}.parquet")
+
+
+def read_tables(out) -> dict[str, pd.DataFrame]:
+    """Every table of a run folder that exists, by name."""
+    out = Path(out)
+    return {name: read_table(out, name) for name in TABLES if (out / f"{name}.parquet").exists()}
+
+
+class UnitCache:
+    """Finished units of work, one pickle per unit: ``<root>/<kind>/<key>.pkl``.
+
+    ``get`` returns :data:`MISSING` for a unit not done (or whose file is unreadable); ``put``
+    writes atomically, so a unit is either cached whole or not at all. ``hits`` and ``misses``
+    count per kind, for the log and provenance.
+    """
+
+    MISSING = object()
+
+    def __init__(self, root):
+        self.root = Path(root)
+        self.hits: dict[str, int] = {}
+        self.misses: dict[str, int] = {}
+
+    def _path(self, kind: str, key: str) -> Path:
+        return self.root / kind / f"{key}.pkl"
+
+    def get(self, kind: str, key: str):
+        path = self._path(kind, key)
+        try:
+            with open(path, "rb") as stream:
+                value = pickle.load(stream)
+        except FileNotFoundError:
+            self.misses[kind] = self.misses.get(kind, 0) + 1
+            return self.MISSING
+        except Exception:  # a damaged cache file is a unit to redo, not an error
+            self.misses[kind] = self.misses.get(kind, 0) + 1
+            return self.MISSING
+        self.hits[kind] = self.hits.get(kind, 0) + 1
+        return value
+
+    def put(self, kind: str, key: str, value) -> None:
+        atomic_write_bytes(self._path(kind, key), pickle.dumps(value, protocol=pickle.HIGHEST_PROTOCOL))
+
+    def keys(self, kind: str) -> set[str]:
+        folder = self.root / kind
+        return {p.stem for p in folder.glob("*.pkl")} if folder.exists() else set()
+
+    def clear(self) -> None:
+        import shutil
+
+        if self.root.exists():
+            shutil.rmtree(self.root)
+
+    def stats(self) -> dict:
+        kinds = sorted(set(self.hits) | set(self.misses))
+        return {kind: {"cached": self.hits.get(kind, 0), "computed": self.misses.get(kind, 0)} for kind in kinds}

@@ -1,0 +1,87 @@
+"""Muscle synergies by non-negative matrix factorisation (scikit-learn ``NMF``).
+
+X (n_samples, n_muscles) ≈ C @ W: ``W`` (n_synergies, n_muscles) the synergy weights (each row
+scaled to unit norm), ``C`` (n_samples, n_synergies) their activation coefficients. With X shaped
+(time, muscles), scikit-learn's ``fit_transform`` gives C and ``components_`` gives W.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from synergysim.errors import InputError
+from synergysim.synergies.vaf import vaf, vaf_per_muscle
+
+
+@dataclass
+class NMFResult:
+    """One factorisation: ``weights`` (k, n_muscles) unit-norm rows, ``coefficients`` (n, k),
+    ``vaf`` total, ``vaf_per_muscle`` (n_muscles,), ``reconstruction_error`` (Frobenius)."""
+
+    weights: np.ndarray
+    coefficients: np.ndarray
+    vaf: float
+    vaf_per_muscle: np.ndarray
+    reconstruction_error: float
+
+    @property
+    def n_synergies(self) -> int:
+        return self.weights.shape[0]
+
+
+def check_matrix(X, *, name: str = "X") -> np.ndarray:
+    """X as a float array (n_samples, n_muscles), non-negative and finite, else InputError."""
+    X = np.asarray(X, dtype=float)
+    if X.ndim != 2 or X.shape[0] < 1 or X.shape[1] < 1:
+        raise InputError(name, f"expected a 2-D matrix (samples x muscles), got shape {X.shape}")
+    if not np.all(np.isfinite(X)):
+        raise InputError(name, "has NaN or infinite values")
+    if np.any(X < 0):
+        raise InputError(name, f"NMF needs non-negative data; minimum is {X.min():g}")
+    if not np.any(X > 0):
+        raise InputError(name, "is all zero")
+    return X
+
+
+def fit_nmf(X, n_synergies: int, *, n_restarts: int = 10, random_state: int = 0, max_iter: int = 2000,
+            tol: float = 1e-6) -> NMFResult:
+    """Best of ``n_restarts`` NMF fits (random initialisations; lowest reconstruction error).
+
+    Parameters
+    ----------
+    X : array (n_samples, n_muscles), non-negative
+        Envelopes over time, or the activation table (trials x muscles).
+    n_synergies : int
+        Number of synergies k (1 <= k <= n_muscles).
+    n_restarts : int, default=10
+        Random restarts; the fit with the least error is kept.
+    random_state : int, default=0
+        Seed of the first restart (restart i uses random_state + i).
+    """
+    X = check_matrix(X)
+    if not 1 <= int(n_synergies) <= X.shape[1]:
+        raise InputError("n_synergies", f"must be 1 to {X.shape[1]} (the number of muscles), got {n_synergies}")
+    if n_restarts < 1:
+        raise InputError("n_restarts", f"must be at least 1, got {n_restarts}")
+    import warnings
+
+    from sklearn.decomposition import NMF
+    from sklearn.exceptions import ConvergenceWarning
+
+    best = None
+    for restart in range(n_restarts):
+        model = NMF(n_components=int(n_synergies), init="random", random_state=random_state + restart,
+                    max_iter=max_iter, tol=tol)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ConvergenceWarning)
+            C = model.fit_transform(X)
+        if best is None or model.reconstruction_err_ < best[0]:
+            best = (model.reconstruction_err_, C, model.components_)
+    error, C, W = best
+    norms = np.linalg.norm(W, axis=1)
+    norms[norms == 0] = 1.0
+    W, C = W / norms[:, None], C * norms[None, :]
+    X_hat = C @ W
+    return NMFResult(W, C, vaf(X, X_hat), vaf_per_muscle(X, X_hat), float(error))

@@ -1,0 +1,127 @@
+"""Trial localisation against ground truth (the synthetic study) and its edge cases."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from synergysim.emg.trials import (
+    Trial, localise_trials, locate_activity, locate_recording_activity, trials_from_events, trials_from_table,
+)
+from synergysim.errors import InputError
+from synergysim.recording import Event, Recording
+from synergysim.synthetic import simulate_recording
+
+
+def overlap_fraction(found: Trial, true: dict) -> float:
+    """Intersection over union of a found and a true trial span."""
+    inter = max(0.0, min(found.end_s, true["end_s"]) - max(found.start_s, true["start_s"]))
+    union = max(found.end_s, true["end_s"]) - min(found.start_s, true["start_s"])
+    return inter / union
+
+
+def assert_matches_truth(trials, truth_trials, *, centre_tol_s=0.25, min_overlap=0.8):
+    assert len(trials) == len(truth_trials)
+    for found, true in zip(trials, truth_trials):
+        assert abs(found.centre_s - true["centre_s"]) <= centre_tol_s
+        assert overlap_fraction(found, true) >= min_overlap
+
+
+@pytest.mark.parametrize("subject, angle", [("p1", 0), ("p2", 60), ("p3", 90)])
+def test_synthetic_trials_found_with_line_noise_and_artefact(subject, angle):
+    recording, truth = simulate_recording(subject=subject, knee_angle_deg=angle, seed=3, artefact_probability=1.0)
+    assert truth["artefacts"] and all(c["line_amplitude_v"] > 0 for c in truth["channels"].values())
+    trials = localise_trials(recording)
+    assert_matches_truth(trials, truth["trials"])
+    assert [t.index for t in trials] == list(range(1, 7))
+
+
+def test_strong_line_noise_and_broadband_spike_are_not_trials(make_emg):
+    # 20 uV mains (larger than the synthetic study's) and a 3 mV spike in a rest
+    recording, truth = make_emg(artefact_s=10.5, line_uv=20.0, seed=2, efforts=[1, 1, 0.5, 1, 1, 1])
+    found = locate_recording_activity(recording)
+    assert_matches_truth(found.trials, truth["trials"])
+    assert any("10.5" in note for note in found.notes)  # the spike was seen and dropped
+
+
+def test_auto_chooses_the_number_of_contractions():
+    recording, truth = simulate_recording(subject="p1", knee_angle_deg=20, n_trials=4, seed=5)
+    assert_matches_truth(localise_trials(recording, n_trials="auto"), truth["trials"])
+
+
+def test_fewer_contractions_than_k_are_not_split():
+    recording, truth = simulate_recording(subject="p2", knee_angle_deg=20, n_trials=3, seed=7)
+    found = locate_recording_activity(recording, n_trials=6)
+    assert_matches_truth(found.trials, truth["trials"])
+    assert any("fewer than the 6" in note for note in found.notes)
+
+
+def test_a_single_contraction():
+    recording, truth = simulate_recording(subject="p1", knee_angle_deg=60, n_trials=1, seed=1)
+    assert_matches_truth(localise_trials(recording, n_trials=6), truth["trials"])
+
+
+@pytest.mark.parametrize("with_artefact", [False, True])
+def test_no_contraction_gives_zero_trials(with_artefact, make_emg):
+    recording, _ = make_emg(n_trials=0, lead_s=10.0, artefact_s=6.0 if with_artefact else None, seed=4)
+    found = locate_recording_activity(recording, n_trials=6)
+    assert found.trials == []
+    assert found.notes
+
+
+def test_threshold_sits_between_noise_and_activity_in_db(make_emg):
+    recording, _ = make_emg(seed=3)
+    found = locate_recording_activity(recording, threshold_fraction=0.25)
+    expected = found.noise * (found.activity / found.noise) ** 0.25
+    assert found.threshold == pytest.approx(expected, rel=1e-9)
+    assert found.noise < found.threshold < found.activity
+    assert found.snr_db == pytest.approx(10 * np.log10(found.activity / found.noise))
+
+
+def test_array_function_needs_a_rate_and_checks_options(make_emg):
+    recording, _ = make_emg(n_trials=2, seed=0)
+    with pytest.raises(TypeError):
+        locate_activity(recording.emg)  # no default rate
+    with pytest.raises(InputError, match="n_trials"):
+        locate_activity(recording.emg, recording.rate_hz, n_trials=0)
+    with pytest.raises(InputError, match="threshold_fraction"):
+        locate_activity(recording.emg, recording.rate_hz, threshold_fraction=1.5)
+
+
+def test_trials_from_events_and_table(tmp_path):
+    events = [Event("start", 2.0), Event("stop", 7.0), Event("start", 12.0), Event("stop", 16.5), Event("mark", 9.0)]
+    trials = trials_from_events(events, name="start", end_name="stop")
+    assert [(t.start_s, t.end_s, t.centre_s) for t in trials] == [(2.0, 7.0, 4.5), (12.0, 16.5, 14.25)]
+    fixed = trials_from_events(events, name="start", duration_s=5.0)
+    assert [t.end_s for t in fixed] == [7.0, 17.0]
+    with pytest.raises(InputError, match="duration_s"):
+        trials_from_events(events, name="start")
+    path = tmp_path / "times.csv"
+    pd.DataFrame({"start_s": [12.0, 2.0], "end_s": [16.0, 7.0]}).to_csv(path, index=False)
+    table_trials = trials_from_table(path)
+    assert [(t.index, t.start_s, t.end_s) for t in table_trials] == [(1, 2.0, 7.0), (2, 12.0, 16.0)]
+    assert trials_from_table([(1.0, 3.0)])[0].centre_s == 2.0
+    with pytest.raises(InputError, match="ends"):
+        trials_from_table([(3.0, 1.0)])
+    bad = tmp_path / "bad.csv"
+    bad.write_text("begin,finish\n1,2\n")
+    with pytest.raises(InputError, match="start_s") as error:
+        trials_from_table(bad)
+    assert error.value.source == str(bad)
+
+
+def test_recording_with_a_subset_of_muscles(make_emg):
+    recording, truth = make_emg(seed=6)
+    trials = localise_trials(recording, muscles=["RF", "VL"])
+    assert_matches_truth(trials, truth["trials"])
+    with pytest.raises(InputError, match="XX"):
+        localise_trials(recording, muscles=["XX"])
+
+
+def test_window_longer_than_recording_names_the_file():
+    recording = Recording(emg=np.random.default_rng(0).standard_normal((2, 1000)) * 1e-5, rate_hz=2000.0,
+                          muscles=("RF", "VL"), source="short.csv")
+    with pytest.raises(InputError) as error:
+        localise_trials(recording, window_s=1.0)
+    assert error.value.source == "short.csv"
