@@ -68,3 +68,35 @@ def test_space_solver_with_natural_pattern_and_figure(tmp_path):
     assert document["space"]["n_samples"] == 100 and document["space"]["natural"]["all_within_ranges"]
     assert document["comparison"]["quadriceps_dominant"]["natural"]
     assert figure.stat().st_size > 1000
+
+
+def test_runs_give_the_distribution_over_seeds():
+    done = _run("--angle", "60", "--activations", "RF=0.8,VL=1,VM=0.7,ST=0.1", "--generations", "6", "--population", "16", "--runs", "3", "--seed", "4", "--json")
+    assert done.returncode == 0, done.stderr
+    document = json.loads(done.stdout)
+    assert [r["seed"] for r in document["runs"]] == [4, 5, 6]
+    assert len({tuple(r["activations"].values()) for r in document["runs"]}) == 3
+    assert len(document["comparison_runs"]["cosine"]) == 3
+
+
+def test_opensim_knee_from_the_command_line(opensim_available):
+    natural = "RF=0.8,VL=1,VM=0.7,ST=0.1,BF=0.15,MG=0.1,TA=0.05"
+    done = subprocess.run(
+        [sys.executable, "-m", "synergysim", "evolve", "--angle", "20", "--activations", natural, "--generations", "10", "--population", "30", "--json"],
+        capture_output=True, text=True,
+    )
+    assert done.returncode == 0, done.stderr
+    document = json.loads(done.stdout)  # stdout is exactly one JSON document: OpenSim kept quiet
+    assert document["knee_model"] == "opensim"
+    assert abs(document["best"]["knee_torque_nm"] - document["target_torque_nm"]) < 0.02 * document["target_torque_nm"]
+    top = document["reachable_torque_nm"][1]
+    bad = subprocess.run(
+        [sys.executable, "-m", "synergysim", "evolve", "--angle", "20", "--target-torque", str(2 * top)],
+        capture_output=True, text=True,
+    )
+    assert bad.returncode == 2 and "reachable range" in bad.stderr and len(bad.stderr.strip().splitlines()) == 1
+
+
+@pytest.fixture
+def opensim_available():
+    pytest.importorskip("opensim")

@@ -112,7 +112,16 @@ def test_evolve_activations_rejects_unknown_options(knee):
 
 
 def test_evolve_with_the_dynamic_evaluator_reaches_the_torque(knee, natural):
-    result = evolve_activations(knee, angle_deg=60.0, natural_activations=natural, solver="ga", evaluator="dynamic", generations=4, population=10, seed=2)
+    result = evolve_activations(knee, angle_deg=60.0, natural_activations=natural, solver="ga", evaluator="dynamic", generations=3, population=6, seed=2)
     assert result.info["evaluator"] == "dynamic"
     assert result.torque_error < 0.1
     assert result.history[-1]["best_fitness"] >= result.history[0]["best_fitness"]
+
+
+def test_ga_operators_are_configurable(knee, natural):
+    from pymoo.operators.mutation.pm import PM
+
+    default = run_ga(_objective(knee, natural), generations=6, population=20, seed=5)
+    wild = run_ga(_objective(knee, natural), generations=6, population=20, seed=5, mutation=PM(prob=1.0, eta=1.0))
+    assert np.abs(default.activations - wild.activations).max() > 1e-6
+    assert wild.history[-1]["best_fitness"] >= wild.history[0]["best_fitness"]

@@ -95,3 +95,24 @@ def test_natural_pattern_lies_within_the_ranges_near_its_own_samples(knee, natur
     document = space.to_dict()
     assert document["sample_max_torque_error"] <= 0.01
     assert set(document["ranges"]) == {"RF", "VL", "VM", "ST", "BF", "MG", "TA"}
+
+
+def test_sampling_is_deterministic_for_a_seed(knee):
+    first = sample_level_set(knee, angle_deg=60.0, target_torque_nm=120.0, n_samples=50, seed=7)
+    again = sample_level_set(knee, angle_deg=60.0, target_torque_nm=120.0, n_samples=50, seed=7)
+    other = sample_level_set(knee, angle_deg=60.0, target_torque_nm=120.0, n_samples=50, seed=8)
+    assert np.array_equal(first, again) and not np.array_equal(first, other)
+
+
+def test_max_gene_samples_obey_the_rule_and_stay_in_its_ranges():
+    knee = LinearKneeTorque(peak_torque_nm=[50.0, 90.0, 70.0, -25.0, -40.0, -30.0, -5.0])  # no free muscle
+    torque = 60.0
+    samples = sample_level_set(knee, angle_deg=60.0, target_torque_nm=torque, n_samples=280, seed=3, max_gene=True)
+    assert len(samples) == 280
+    assert samples.max(axis=1) == pytest.approx(np.ones(280))
+    assert np.abs(knee.muscle_torque(60.0, samples) - torque).max() <= 0.01 * torque
+    ranges = activation_ranges(knee, angle_deg=60.0, target_torque_nm=torque, max_gene=True)
+    assert np.all(samples >= ranges[:, 0] - 1e-6) and np.all(samples <= ranges[:, 1] + 1e-6)
+    # every face that meets the level set is visited
+    faces = {int(np.argmax(row)) for row in samples}
+    assert faces == {k for k in range(7) if ranges[k, 1] >= 1.0 - 1e-9}

@@ -21,6 +21,7 @@ COMMAND_MODULES = (
     "study_commands",
     "synthetic_commands",
     "evolve_commands",
+    "model_commands",
 )
 
 

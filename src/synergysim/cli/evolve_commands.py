@@ -122,6 +122,11 @@ def evolve_command(angle_deg, target_torque_nm, activations_text, solver, evalua
     click.echo(f"target {target.target_torque_nm:.2f} N·m at {target.angle_deg:g} deg (reachable {target.reachable_torque_nm[0]:.1f} to {target.reachable_torque_nm[1]:.1f} N·m); solver {solver}, evaluator {evaluator}")
     click.echo("best   " + "  ".join(f"{m}={v:.3f}" for m, v in b["activations"].items()))
     click.echo(f"torque {b['knee_torque_nm']:.2f} N·m (error {100 * b['torque_error']:.2f}%), resting angle {b['resting_angle_deg']:.2f} deg, fitness {b['fitness']:.6f}")
+    if document["equilibrium_stable"] is False:
+        click.echo(
+            f"note: the torque balance at {target.angle_deg:g} deg is unstable for this pattern (net torque falls with "
+            "flexion), so even an exact torque match runs off to another angle; compare torques, not only fitness"
+        )
     if document["history"]:
         click.echo("best fitness per generation: " + " ".join(f"{h:.5f}" for h in document["history"]))
     if "comparison" in document:

@@ -8,7 +8,7 @@ with no default rate, and thin Recording wrappers sit on top.
 
 from synergysim.emg.activations import ActivationResult, compute_activations, recording_id
 from synergysim.emg.analysis import (
-    QUADRICEPS, activation_matrix, flag_submaximal, muscle_angle_correlations, trial_scores,
+    QUADRICEPS, activation_matrix, envelope_matrix, flag_submaximal, muscle_angle_correlations, trial_scores,
 )
 from synergysim.emg.features import frequency_weighted_amplitude, moving_rms, window_rms
 from synergysim.emg.filters import bandpass, envelope_recording, linear_envelope, lowpass, rectify, remove_dc
@@ -23,7 +23,7 @@ from synergysim.emg.trials import (
 __all__ = [
     "QUADRICEPS", "ActivationResult", "CutoffResult", "Localisation", "Trial", "activation_matrix",
     "activity_spectrogram", "amplitude_spectrum", "average_spectrum", "bandpass", "channel_quality",
-    "compute_activations", "cutoff_frequency", "envelope_recording", "flag_submaximal",
+    "compute_activations", "cutoff_frequency", "envelope_matrix", "envelope_recording", "flag_submaximal",
     "frequency_weighted_amplitude", "linear_envelope", "localise_trials", "locate_activity",
     "locate_recording_activity", "lowpass", "moving_rms", "muscle_angle_correlations", "normalise_features",
     "normalise_table", "recording_id", "recording_quality", "rectify", "remove_dc", "trial_scores",

@@ -122,3 +122,49 @@ def activation_matrix(table: pd.DataFrame, *, value: str = "activation", muscles
     if missing:
         raise InputError("muscles", f"not in the table: {', '.join(missing)}")
     return wide[order].dropna()
+
+
+def envelope_matrix(recording, *, trials=None, step_s: float = 0.02, normalise: bool = True,
+                    **envelope_options) -> pd.DataFrame:
+    """The linear envelopes of a Recording as a (time x muscles) matrix for NMF of the envelopes.
+
+    Parameters
+    ----------
+    recording : Recording
+    trials : list of Trial, optional
+        Keep only the samples inside these trials (default: the whole recording).
+    step_s : float, default=0.02
+        Spacing of the rows (the 6 Hz envelope needs no more than 50 rows per second).
+    normalise : bool, default=True
+        Divide each muscle by its maximum (one reference for the whole recording).
+    envelope_options
+        Keywords for :func:`synergysim.emg.filters.linear_envelope` (band_hz, envelope_hz, order).
+
+    Returns
+    -------
+    DataFrame indexed by time (s), one column per muscle; volts, or [0, 1] if normalised.
+    """
+    from synergysim.emg.filters import band_edges, linear_envelope
+
+    if "band_hz" in envelope_options:
+        low, high, _ = band_edges(recording.rate_hz, *envelope_options["band_hz"])
+        envelope_options = {**envelope_options, "band_hz": (low, high)}
+    else:
+        low, high, _ = band_edges(recording.rate_hz, 20.0, 450.0)
+        envelope_options = {**envelope_options, "band_hz": (low, high)}
+    envelope = linear_envelope(recording.emg, recording.rate_hz, **envelope_options)
+    step = max(1, int(round(step_s * recording.rate_hz)))
+    index = np.arange(0, recording.n_samples, step)
+    if trials is not None:
+        times = index / recording.rate_hz
+        keep = np.zeros(len(index), bool)
+        for trial in trials:
+            keep |= (times >= trial.start_s) & (times <= trial.end_s)
+        index = index[keep]
+        if not len(index):
+            raise InputError(recording.source, "no samples inside the given trials")
+    values = envelope[:, index].T
+    if normalise:
+        peak = values.max(axis=0)
+        values = values / np.where(peak > 0, peak, 1.0)
+    return pd.DataFrame(values, columns=list(recording.muscles), index=pd.Index(index / recording.rate_hz, name="time_s"))

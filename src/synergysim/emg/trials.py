@@ -228,7 +228,8 @@ def locate_activity(
     if k == 1:
         labels = np.zeros(len(event_times), int)
     else:
-        labels = KMeans(n_clusters=k, n_init=n_init, random_state=random_state).fit_predict(event_times[:, None])
+        with _single_thread():
+            labels = KMeans(n_clusters=k, n_init=n_init, random_state=random_state).fit_predict(event_times[:, None])
 
     # Order clusters in time, then merge neighbours not separated by a rest.
     clusters = sorted((event_times[labels == c] for c in np.unique(labels)), key=lambda t: t.min())
@@ -252,6 +253,14 @@ def locate_activity(
     return result
 
 
+def _single_thread():
+    """K-means of a few hundred 1-D points is fastest on one thread (OpenMP start-up costs more
+    than the work, badly so on a loaded machine)."""
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=1, user_api="openmp")
+
+
 def _choose_k_by_silhouette(event_times, *, max_k, random_state, n_init) -> int:
     from sklearn.cluster import KMeans
     from sklearn.metrics import silhouette_score
@@ -259,9 +268,10 @@ def _choose_k_by_silhouette(event_times, *, max_k, random_state, n_init) -> int:
     if max_k < 2 or len(event_times) < 3:
         return 1
     scores = {}
-    for k in range(2, min(max_k, len(event_times) - 1) + 1):
-        labels = KMeans(n_clusters=k, n_init=n_init, random_state=random_state).fit_predict(event_times[:, None])
-        scores[k] = silhouette_score(event_times[:, None], labels)
+    with _single_thread():
+        for k in range(2, min(max_k, len(event_times) - 1) + 1):
+            labels = KMeans(n_clusters=k, n_init=n_init, random_state=random_state).fit_predict(event_times[:, None])
+            scores[k] = silhouette_score(event_times[:, None], labels)
     return max(scores, key=scores.get)
 
 

@@ -34,6 +34,7 @@ from synergysim.evolve.space import (
     solution_space,
 )
 from synergysim.evolve.static_opt import StaticOptimum, effort, static_optimisation
+from synergysim.evolve.trials import evolve_trials, natural_patterns
 
 
 def run_ga(objective, **options):
@@ -79,9 +80,11 @@ __all__ = [
     "effort",
     "evolve_activations",
     "evolve_many",
+    "evolve_trials",
     "locate_pattern",
     "make_evaluator",
     "make_target",
+    "natural_patterns",
     "paper_fitness",
     "pearson_r",
     "plot_natural_vs_evolved",

@@ -75,7 +75,7 @@ class LinearKneeTorque:
     def muscle_torque(self, angle_deg, activations) -> np.ndarray:
         """Muscle knee torque (N·m, extension positive); activations ``(..., 7)``."""
         a = np.asarray(activations, dtype=float)
-        angle = np.broadcast_to(np.asarray(angle_deg, dtype=float), a.shape[:-1])
+        angle = np.asarray(angle_deg, dtype=float)
         return np.sum(a * self.weights(angle), axis=-1)
 
     def gravity_moment(self, angle_deg) -> np.ndarray:

@@ -12,47 +12,61 @@ polynomial mutation (PM), elitist survival of the best ``population`` of parents
 from __future__ import annotations
 
 import numpy as np
+from pymoo.config import Config
 
-from synergysim.evolve.objective import RestingAngleObjective, rescale_max_gene
-from synergysim.evolve.result import EvolveResult
+Config.warnings["not_compiled"] = False  # pymoo prints this to stdout, which would break --json
 
+from pymoo.algorithms.soo.nonconvex.ga import GA  # noqa: E402
+from pymoo.core.callback import Callback  # noqa: E402
+from pymoo.core.problem import Problem  # noqa: E402
+from pymoo.core.repair import Repair  # noqa: E402
+from pymoo.optimize import minimize  # noqa: E402
 
-def _quiet_pymoo():
-    from pymoo.config import Config
-
-    Config.warnings["not_compiled"] = False  # pymoo prints this to stdout, which would break --json
-
-
-def _max_gene_repair_class():
-    from pymoo.core.repair import Repair
-
-    class MaxGeneRepair(Repair):
-        """Rescale every individual so its largest gene is 1 (the paper's rule)."""
-
-        def _do(self, problem, X, **kwargs):
-            return rescale_max_gene(X)
-
-    return MaxGeneRepair
+from synergysim.errors import InputError  # noqa: E402
+from synergysim.evolve.objective import RestingAngleObjective, rescale_max_gene  # noqa: E402
+from synergysim.evolve.result import EvolveResult  # noqa: E402
 
 
-def MaxGeneRepair():
-    """A pymoo :class:`~pymoo.core.repair.Repair` scaling each individual's largest gene to 1."""
-    return _max_gene_repair_class()()
+class MaxGeneRepair(Repair):
+    """Rescale every individual so its largest gene is 1 (the paper's maximal-effort rule)."""
+
+    def _do(self, problem, X, **kwargs):
+        return rescale_max_gene(X)
 
 
-def _activation_problem(objective: RestingAngleObjective):
-    from pymoo.core.problem import Problem
+class ActivationProblem(Problem):
+    """7 activations in [0, 1], one objective: the :class:`RestingAngleObjective` loss."""
 
-    class ActivationProblem(Problem):
-        def __init__(self):
-            super().__init__(n_var=7, n_obj=1, xl=0.0, xu=1.0)
+    def __init__(self, objective: RestingAngleObjective):
+        super().__init__(n_var=7, n_obj=1, xl=0.0, xu=1.0)
+        self.objective = objective
 
-        def _evaluate(self, X, out, *args, **kwargs):
-            values = objective.evaluate(X)
-            out["F"] = values["loss"][:, None]
-            out["fitness"] = values["fitness"]
+    def _evaluate(self, X, out, *args, **kwargs):
+        values = self.objective.evaluate(X)
+        out["F"] = values["loss"][:, None]
+        out["fitness"] = values["fitness"]
 
-    return ActivationProblem()
+
+class _RecordFitness(Callback):
+    """Best-so-far and mean paper fitness after every generation."""
+
+    def __init__(self):
+        super().__init__()
+        self.history: list[dict] = []
+
+    def notify(self, algorithm):
+        fitness = np.asarray(algorithm.pop.get("fitness"), dtype=float)
+        best = float(np.max(fitness))
+        if self.history:
+            best = max(best, self.history[-1]["best_fitness"])
+        self.history.append(
+            {
+                "generation": int(algorithm.n_gen),
+                "best_fitness": best,
+                "mean_fitness": float(np.mean(fitness)),
+                "n_evaluations": int(algorithm.evaluator.n_eval),
+            }
+        )
 
 
 def run_ga(
@@ -85,17 +99,10 @@ def run_ga(
     EvolveResult
         With ``history`` the best-so-far and mean fitness per generation.
     """
-    from synergysim.errors import InputError
-
     if int(generations) < 1:
         raise InputError("--generations", f"must be at least 1, got {generations}")
     if int(population) < 2:
         raise InputError("--population", f"must be at least 2, got {population}")
-    _quiet_pymoo()
-    from pymoo.algorithms.soo.nonconvex.ga import GA
-    from pymoo.core.callback import Callback
-    from pymoo.optimize import minimize
-
     options = {}
     if crossover is not None:
         options["crossover"] = crossover
@@ -106,30 +113,14 @@ def run_ga(
     if objective.max_gene:
         options["repair"] = MaxGeneRepair()
     algorithm = GA(pop_size=int(population), eliminate_duplicates=True, **options)
-    history: list[dict] = []
-
-    class RecordFitness(Callback):
-        def notify(self, algorithm):
-            fitness = np.asarray(algorithm.pop.get("fitness"), dtype=float)
-            best = float(np.max(fitness))
-            if history:
-                best = max(best, history[-1]["best_fitness"])
-            history.append(
-                {
-                    "generation": int(algorithm.n_gen),
-                    "best_fitness": best,
-                    "mean_fitness": float(np.mean(fitness)),
-                    "n_evaluations": int(algorithm.evaluator.n_eval),
-                }
-            )
-
+    recorder = _RecordFitness()
     objective.n_evaluations = 0
     minimize(
-        _activation_problem(objective),
+        ActivationProblem(objective),
         algorithm,
         ("n_gen", int(generations)),
         seed=int(seed),
-        callback=RecordFitness(),
+        callback=recorder,
         verbose=False,
         copy_algorithm=False,
     )
@@ -144,7 +135,7 @@ def run_ga(
         knee_torque_nm=float(best["knee_torque_nm"][0]),
         resting_angle_deg=float(best["resting_angle_deg"][0]),
         fitness=float(best["fitness"][0]),
-        history=history,
+        history=recorder.history,
         population=objective.prepare(final),
         seed=int(seed),
         n_evaluations=int(objective.n_evaluations),

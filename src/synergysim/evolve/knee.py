@@ -20,14 +20,20 @@ class ModelKnee:
     ----------
     model : synergysim.model.KneeModel
     surface : object with ``muscle_torque(angle_deg, activations (..., 7))`` and ``gravity_moment``
-    release_duration_s : float, default=3.0
-        Forward-simulation time per release (the paper waited "a couple of seconds").
+    release_segment_s : float, default=2.0
+        Forward-simulation time per segment of a release (the paper waited "a couple of seconds").
+    settled_deg_s : float, default=0.05
+        The knee has settled when its speed at the end of a segment is below this (deg/s).
+    max_release_s : float, default=10.0
+        Longest release; the angle reached then is returned.
     """
 
-    def __init__(self, model, surface, *, release_duration_s: float = 3.0):
+    def __init__(self, model, surface, *, release_segment_s: float = 2.0, settled_deg_s: float = 0.05, max_release_s: float = 10.0):
         self.model = model
         self.surface = surface
-        self.release_duration_s = float(release_duration_s)
+        self.release_segment_s = float(release_segment_s)
+        self.settled_deg_s = float(settled_deg_s)
+        self.max_release_s = float(max_release_s)
         self.angle_range_deg = tuple(float(v) for v in getattr(surface, "angle_range_deg", model.angle_range_deg))
 
     def muscle_torque(self, angle_deg, activations):
@@ -37,15 +43,26 @@ class ModelKnee:
         return self.surface.gravity_moment(angle_deg)
 
     def release(self, start_angle_deg: float, activations, counter_torque_nm: float) -> float:
-        """Final knee angle (deg) after ``release_duration_s`` of forward dynamics, knee free."""
+        """Final knee angle (deg) of forward dynamics with the knee free
+        (:func:`synergysim.protocol.release_knee`), run in segments until it settles.
+
+        A segment that ends with the knee still moving is followed by another from the angle
+        reached, restarted at rest with the muscles re-equilibrated (the motion is slow by then).
+        """
         from synergysim.protocol import release_knee
 
         pattern = {m: float(v) for m, v in zip(CANONICAL_MUSCLES, np.asarray(activations, dtype=float))}
-        outcome = release_knee(self.model, start_angle_deg, pattern, counter_torque_nm, duration_s=self.release_duration_s)
-        for name in ("final_angle_deg", "resting_angle_deg", "angle_deg"):
-            if hasattr(outcome, name):
-                return float(getattr(outcome, name))
-        return float(outcome)
+        lo, hi = self.angle_range_deg
+        angle = float(start_angle_deg)
+        elapsed = 0.0
+        while elapsed < self.max_release_s - 1e-9:
+            segment = min(self.release_segment_s, self.max_release_s - elapsed)
+            outcome = release_knee(self.model, angle, pattern, counter_torque_nm, duration_s=segment)
+            elapsed += segment
+            angle = float(np.clip(outcome.final_angle_deg, lo, hi))
+            if abs(outcome.final_speed_deg_s) < self.settled_deg_s:
+                break
+        return angle
 
 
 def model_knee(*, hip_flexion_deg: float = 0.0, model=None) -> ModelKnee:

@@ -41,7 +41,8 @@ class KneeTorqueFunction(Protocol):
     ``muscle_torque(angle_deg, activations)``: knee torque of the muscles in N·m (extension
     positive) with ``activations`` of shape ``(..., 7)`` in CANONICAL_MUSCLES order and
     ``angle_deg`` (degrees of flexion) a scalar or an array broadcasting against
-    ``activations.shape[:-1]``; returns an array of shape ``activations.shape[:-1]``.
+    ``activations.shape[:-1]``; returns an array of the broadcast shape (e.g. angles ``(m, 1)``
+    with activations ``(1, n, 7)`` give ``(m, n)``).
 
     ``gravity_moment(angle_deg)``: knee moment of the shank and foot's weight in N·m (extension
     positive), vectorised over ``angle_deg``.
@@ -167,8 +168,9 @@ def make_target(
     """
     lo_angle, hi_angle = (float(v) for v in torque_function.angle_range_deg)
     angle_deg = float(angle_deg)
-    if not np.isfinite(angle_deg) or not lo_angle <= angle_deg <= hi_angle:
+    if not np.isfinite(angle_deg) or not lo_angle - 1e-6 <= angle_deg <= hi_angle + 1e-6:
         raise InputError("--angle", f"knee angle {angle_deg:g} deg is outside the model's range {lo_angle:g} to {hi_angle:g} deg")
+    angle_deg = min(max(angle_deg, lo_angle), hi_angle)  # a range end given in round numbers
     natural = None if natural_activations is None else activation_vector(natural_activations, source="--activations")
     if target_torque_nm is None:
         if natural is None:
@@ -201,7 +203,7 @@ class StaticRestingAngle:
     while ``N > 0`` and flexes while ``N < 0``; quasi-statically it stops at the first zero of N
     it meets in that direction, which is a stable one (N changes sign against the motion), or at
     the end of the range if there is none. Zeros are bracketed on a grid of ``step_deg`` and
-    refined by bisection to ``tolerance_deg``, vectorised over a population.
+    refined by the Illinois method to ``tolerance_deg``, vectorised over a population.
 
     Parameters
     ----------
@@ -209,7 +211,7 @@ class StaticRestingAngle:
     step_deg : float, default=1.0
         Grid step for bracketing zeros (degrees); zeros closer together than this may be missed.
     tolerance_deg : float, default=1e-4
-        Bisection tolerance (degrees).
+        Root tolerance (degrees).
     """
 
     name = "static"
@@ -237,11 +239,10 @@ class StaticRestingAngle:
         lo, hi = self.angle_range_deg
         start = float(start_angle_deg)
         net_start = self.net_torque(np.full(n, start), A, counter_torque_nm)
-        # net torque on the grid, one vectorised call per grid angle
+        # net torque on the grid (grid angles x patterns), one vectorised call
         grid = self._grid
-        net_grid = np.empty((grid.size, n))
-        for j, angle in enumerate(grid):
-            net_grid[j] = np.asarray(self.torque_function.muscle_torque(float(angle), A)) + self._gravity_grid[j] - counter_torque_nm
+        muscle_grid = np.asarray(self.torque_function.muscle_torque(grid[:, None], A[None, :, :]), dtype=float)
+        net_grid = muscle_grid + self._gravity_grid[:, None] - counter_torque_nm
         resting = np.full(n, start)
         bracket_lo = np.full(n, np.nan)
         bracket_hi = np.full(n, np.nan)
@@ -278,20 +279,37 @@ class StaticRestingAngle:
                         bracket_lo[i] = grid[above[k - 1]] if k > 0 else start
         todo = np.flatnonzero(np.isfinite(bracket_lo))
         if todo.size:
-            resting[todo] = self._bisect(A[todo], bracket_lo[todo], bracket_hi[todo], counter_torque_nm)
+            resting[todo] = self._refine(A[todo], bracket_lo[todo].copy(), bracket_hi[todo].copy(), counter_torque_nm)
         return resting
 
-    def _bisect(self, A, lo, hi, counter_torque_nm):
-        # invariant: the zero lies in [lo, hi]; the sign of N at lo is kept to choose the half
-        net_lo = self.net_torque(lo, A, counter_torque_nm)
-        for _ in range(int(np.ceil(np.log2(max(np.max(hi - lo), 1e-12) / self.tolerance_deg))) + 1):
-            mid = 0.5 * (lo + hi)
-            net_mid = self.net_torque(mid, A, counter_torque_nm)
-            same = np.sign(net_mid) == np.sign(net_lo)
-            lo = np.where(same, mid, lo)
-            net_lo = np.where(same, net_mid, net_lo)
-            hi = np.where(same, hi, mid)
-        return 0.5 * (lo + hi)
+    def _refine(self, A, lo, hi, counter_torque_nm):
+        """Zeros of N in the brackets [lo, hi] by the Illinois method (regula falsi that halves
+        the weight of a stale end), vectorised; only unconverged patterns are evaluated."""
+        f_lo = self.net_torque(lo, A, counter_torque_nm)
+        f_hi = self.net_torque(hi, A, counter_torque_nm)
+        x = 0.5 * (lo + hi)
+        side = np.zeros(lo.size)  # -1: lo was kept last time, +1: hi was kept
+        todo = np.arange(lo.size)
+        for _ in range(60):
+            if todo.size == 0:
+                break
+            a, b, fa, fb = lo[todo], hi[todo], f_lo[todo], f_hi[todo]
+            denominator = fb - fa
+            with np.errstate(divide="ignore", invalid="ignore"):
+                guess = (a * fb - b * fa) / denominator
+            guess = np.where(np.isfinite(guess) & (guess > a) & (guess < b), guess, 0.5 * (a + b))
+            f_guess = self.net_torque(guess, A[todo], counter_torque_nm)
+            same_as_lo = np.sign(f_guess) == np.sign(fa)
+            # move the end with the same sign as f(guess); halve the stale end's value (Illinois)
+            lo[todo] = np.where(same_as_lo, guess, a)
+            f_lo[todo] = np.where(same_as_lo, f_guess, np.where(side[todo] == -1, 0.5 * fa, fa))
+            hi[todo] = np.where(same_as_lo, b, guess)
+            f_hi[todo] = np.where(same_as_lo, np.where(side[todo] == 1, 0.5 * fb, fb), f_guess)
+            side[todo] = np.where(same_as_lo, 1, -1)
+            x[todo] = guess
+            converged = (np.abs(f_guess) < 1e-8) | (hi[todo] - lo[todo] < self.tolerance_deg)
+            todo = todo[~converged]
+        return x
 
 
 class DynamicRestingAngle:

@@ -170,7 +170,7 @@ def _batched_gradient(torque_function, angle, X, step=1e-5):
     return (torques[:, :N_MUSCLES] - torques[:, N_MUSCLES:]) / np.where(width > 0, width, 1.0)
 
 
-def _interior_start(torque_function, angle, target, gains, n_chains, rng):
+def _interior_start(torque_function, angle, target, gains, n_chains, rng, fixed=None):
     """Points of L away from the cube's faces.
 
     Random points of the cube are moved along the straight line to the corner of greatest torque
@@ -181,6 +181,8 @@ def _interior_start(torque_function, angle, target, gains, n_chains, rng):
     X = rng.uniform(0.05, 0.95, size=(n_chains, N_MUSCLES))
     c_hi = (gains > 0).astype(float)
     c_lo = (gains < 0).astype(float)
+    if fixed is not None:
+        X[:, fixed] = c_hi[fixed] = c_lo[fixed] = 1.0
     torque0 = np.asarray(torque_function.muscle_torque(angle, X), dtype=float)
     corner = np.where((torque0 < target)[:, None], c_hi, c_lo)
     corner[:, gains == 0] = X[:, gains == 0]  # muscles with no knee torque keep their random value
@@ -197,14 +199,57 @@ def _interior_start(torque_function, angle, target, gains, n_chains, rng):
     return X + s[:, None] * (corner - X)
 
 
-def _project(torque_function, angle, X, target, iterations=6):
+def _project(torque_function, angle, X, target, iterations=6, movable=None):
+    """Newton steps along the torque gradient onto L; the torque is evaluated at the point
+    clipped to the cube, and points left outside the cube are returned as they are (rejected
+    by the caller)."""
     for _ in range(iterations):
-        residual = np.asarray(torque_function.muscle_torque(angle, X), dtype=float) - target
-        g = _batched_gradient(torque_function, angle, X)
-        X = X - (residual / np.maximum(np.sum(g * g, axis=1), 1e-12))[:, None] * g
+        inside = np.clip(X, 0.0, 1.0)
+        residual = np.asarray(torque_function.muscle_torque(angle, inside), dtype=float) - target
         if np.max(np.abs(residual)) < 1e-9 * max(abs(target), 1.0):
             break
+        g = _batched_gradient(torque_function, angle, inside)
+        if movable is not None:
+            g = g * movable
+        X = X - (residual / np.maximum(np.sum(g * g, axis=1), 1e-12))[:, None] * g
     return X
+
+
+def _hit_and_run(torque_function, angle, target, gains, rng, *, n_samples, n_chains, burn_in, thin, tolerance, fixed=None):
+    """Hit-and-run chains on L (on its face ``a_fixed = 1`` if ``fixed`` is a muscle index)."""
+    movable = np.ones(N_MUSCLES, dtype=bool)
+    if fixed is not None:
+        movable[fixed] = False
+    start = _interior_start(torque_function, angle, target, gains, n_chains, rng, fixed=fixed)
+    X = np.clip(_project(torque_function, angle, start, target, movable=movable), 0.0, 1.0)
+    scale = max(abs(target), 1.0)
+    kept = []
+    axes = np.flatnonzero(movable)
+    steps_needed = burn_in + thin * int(np.ceil(n_samples / n_chains))
+    for step in range(steps_needed):
+        g = _batched_gradient(torque_function, angle, X) * movable
+        # a random direction, or (every other chain, alternating) a random muscle's axis, in the
+        # tangent plane: the axes let muscles of small or no torque mix across their whole range
+        d = rng.standard_normal(X.shape)
+        axis_move = (np.arange(len(X)) + step) % 2 == 0
+        d[axis_move] = np.eye(N_MUSCLES)[axes[rng.integers(0, axes.size, size=int(axis_move.sum()))]]
+        d *= movable
+        d -= (np.sum(d * g, axis=1) / np.maximum(np.sum(g * g, axis=1), 1e-12))[:, None] * g
+        d /= np.maximum(np.linalg.norm(d, axis=1), 1e-12)[:, None]
+        # chord of the cube through X along d
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t_a = np.where(d != 0, (0.0 - X) / d, -np.inf)
+            t_b = np.where(d != 0, (1.0 - X) / d, np.inf)
+        t_min = np.max(np.minimum(t_a, t_b), axis=1)
+        t_max = np.min(np.maximum(t_a, t_b), axis=1)
+        t = rng.uniform(t_min, np.maximum(t_max, t_min))
+        Y = _project(torque_function, angle, X + t[:, None] * d, target, iterations=3, movable=movable)
+        torque_y = np.asarray(torque_function.muscle_torque(angle, np.clip(Y, 0, 1)), dtype=float)
+        ok = np.all((Y >= -1e-9) & (Y <= 1 + 1e-9), axis=1) & (np.abs(torque_y - target) <= tolerance * scale * 0.5)
+        X = np.where(ok[:, None], np.clip(Y, 0.0, 1.0), X)
+        if step >= burn_in and (step - burn_in) % thin == thin - 1:
+            kept.append(X.copy())
+    return np.concatenate(kept, axis=0)[: int(n_samples)]
 
 
 def sample_level_set(
@@ -214,6 +259,7 @@ def sample_level_set(
     target_torque_nm: float,
     n_samples: int = 500,
     seed: int = 0,
+    max_gene: bool = False,
     n_chains: int = 20,
     burn_in: int = 50,
     thin: int = 5,
@@ -225,6 +271,10 @@ def sample_level_set(
     ----------
     n_samples : int, default=500
     seed : int, default=0
+    max_gene : bool, default=False
+        Sample the patterns whose largest activation is 1 (the paper's rule): hit-and-run on each
+        face ``a_k = 1`` that meets the level set, with equal numbers of samples per face (so
+        uniform within each face; the faces are not weighted by their size).
     n_chains : int, default=20
         Independent chains advanced together (one vectorised torque call per step).
     burn_in, thin : int
@@ -235,42 +285,38 @@ def sample_level_set(
 
     Returns
     -------
-    ndarray of shape (n_samples, 7)
+    ndarray of shape (n, 7)
+        n = ``n_samples`` unless the level set is empty (then 0).
     """
     angle = float(angle_deg)
     target = float(target_torque_nm)
     rng = np.random.default_rng(int(seed))
     gains = muscle_gains(torque_function, angle)
-    X = _project(torque_function, angle, _interior_start(torque_function, angle, target, gains, n_chains, rng), target)
-    X = np.clip(X, 0.0, 1.0)
-    scale = max(abs(target), 1.0)
-    kept = []
-    steps_needed = burn_in + thin * int(np.ceil(n_samples / n_chains))
-    for step in range(steps_needed):
-        g = _batched_gradient(torque_function, angle, X)
-        # a random direction, or (every other chain, alternating) a random muscle's axis, in the
-        # tangent plane: the axes let muscles of small or no torque mix across their whole range
-        d = rng.standard_normal(X.shape)
-        axis_move = (np.arange(len(X)) + step) % 2 == 0
-        d[axis_move] = np.eye(N_MUSCLES)[rng.integers(0, N_MUSCLES, size=int(axis_move.sum()))]
-        d -= (np.sum(d * g, axis=1) / np.maximum(np.sum(g * g, axis=1), 1e-12))[:, None] * g
-        d /= np.maximum(np.linalg.norm(d, axis=1), 1e-12)[:, None]
-        # chord of the cube through X along d
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t_a = np.where(d != 0, (0.0 - X) / d, -np.inf)
-            t_b = np.where(d != 0, (1.0 - X) / d, np.inf)
-        t_min = np.max(np.minimum(t_a, t_b), axis=1)
-        t_max = np.min(np.maximum(t_a, t_b), axis=1)
-        t = rng.uniform(t_min, np.maximum(t_max, t_min))
-        Y = _project(torque_function, angle, X + t[:, None] * d, target, iterations=3)
-        torque_y = np.asarray(torque_function.muscle_torque(angle, np.clip(Y, 0, 1)), dtype=float)
-        ok = np.all((Y >= -1e-9) & (Y <= 1 + 1e-9), axis=1) & (np.abs(torque_y - target) <= tolerance * scale * 0.5)
-        X = np.where(ok[:, None], np.clip(Y, 0.0, 1.0), X)
-        if step >= burn_in and (step - burn_in) % thin == thin - 1:
-            kept.append(X.copy())
-    samples = np.concatenate(kept, axis=0)[: int(n_samples)]
+    options = {"n_chains": int(n_chains), "burn_in": int(burn_in), "thin": int(thin), "tolerance": float(tolerance)}
+    if not max_gene:
+        samples = _hit_and_run(torque_function, angle, target, gains, rng, n_samples=int(n_samples), **options)
+    else:
+        tol = 1e-9 * max(abs(target), 1.0)
+
+        def torque(a):
+            return float(np.asarray(torque_function.muscle_torque(angle, a[None, :]))[0])
+
+        faces = []
+        for k in range(N_MUSCLES):
+            interval = _feasible_interval(torque, k, gains, {}, target, tol)
+            if interval is not None and interval[1] >= 1.0 - 1e-9:
+                faces.append(k)
+        counts = [int(n_samples) // max(len(faces), 1) + (1 if j < int(n_samples) % max(len(faces), 1) else 0) for j in range(len(faces))]
+        parts = [
+            _hit_and_run(torque_function, angle, target, gains, rng, n_samples=count, fixed=k, **options)
+            for k, count in zip(faces, counts)
+            if count > 0
+        ]
+        samples = np.concatenate(parts, axis=0) if parts else np.zeros((0, N_MUSCLES))
+    if len(samples) == 0:
+        return np.zeros((0, N_MUSCLES))
     torques = np.asarray(torque_function.muscle_torque(angle, samples), dtype=float)
-    good = np.abs(torques - target) <= tolerance * scale
+    good = np.abs(torques - target) <= tolerance * max(abs(target), 1.0)
     return samples[good]
 
 
@@ -305,9 +351,10 @@ class SolutionSpace:
     """The level set of one target torque: ranges, a sample, the minimum-effort pattern.
 
     ``ranges`` and ``ranges_max_gene`` are (7, 2) ``[lo, hi]`` per muscle without and with the
-    largest-activation-is-1 rule; ``samples`` (n, 7) and their ``sample_torques_nm``;
-    ``minimum_effort`` the static-optimisation optimum (sum a^2); ``natural`` where the natural
-    pattern lies (see :func:`locate_pattern`), if one was given.
+    largest-activation-is-1 rule; ``samples`` (n, 7) and their ``sample_torques_nm``, and
+    ``samples_max_gene`` those obeying the rule; ``minimum_effort`` the static-optimisation optimum
+    (sum a^2); ``natural`` where the natural pattern lies (see :func:`locate_pattern`), if one was
+    given, and ``natural_max_gene`` the same against the rule's ranges and samples.
     """
 
     angle_deg: float
@@ -317,7 +364,9 @@ class SolutionSpace:
     samples: np.ndarray
     sample_torques_nm: np.ndarray
     minimum_effort: StaticOptimum
+    samples_max_gene: np.ndarray | None = None
     natural: dict | None = None
+    natural_max_gene: dict | None = None
     info: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
@@ -329,6 +378,7 @@ class SolutionSpace:
             "ranges": table(self.ranges),
             "ranges_max_gene": table(self.ranges_max_gene),
             "n_samples": int(len(self.samples)),
+            "n_samples_max_gene": None if self.samples_max_gene is None else int(len(self.samples_max_gene)),
             "sample_mean": activation_dict(self.samples.mean(axis=0)) if len(self.samples) else None,
             "sample_max_torque_error": float(errors.max()) if len(errors) else None,
             "minimum_effort": {
@@ -337,6 +387,7 @@ class SolutionSpace:
                 "knee_torque_nm": float(self.minimum_effort.knee_torque_nm),
             },
             "natural": self.natural,
+            "natural_max_gene": self.natural_max_gene,
         }
 
 
@@ -349,16 +400,20 @@ def solution_space(
     n_samples: int = 500,
     seed: int = 0,
 ) -> SolutionSpace:
-    """Ranges (with and without the max-gene rule), a hit-and-run sample, the minimum-effort
+    """Ranges and hit-and-run samples (with and without the max-gene rule), the minimum-effort
     pattern, and where ``natural`` (7,) lies, for one target torque (N·m) at ``angle_deg``."""
     ranges = activation_ranges(torque_function, angle_deg=angle_deg, target_torque_nm=target_torque_nm)
     ranges_max_gene = activation_ranges(torque_function, angle_deg=angle_deg, target_torque_nm=target_torque_nm, max_gene=True)
     samples = sample_level_set(torque_function, angle_deg=angle_deg, target_torque_nm=target_torque_nm, n_samples=n_samples, seed=seed)
     torques = np.asarray(torque_function.muscle_torque(float(angle_deg), samples), dtype=float) if len(samples) else np.zeros(0)
+    samples_max_gene = sample_level_set(
+        torque_function, angle_deg=angle_deg, target_torque_nm=target_torque_nm, n_samples=n_samples, seed=seed + 1, max_gene=True
+    )
     optimum = static_optimisation(torque_function, angle_deg=angle_deg, target_torque_nm=target_torque_nm)
-    located = None
+    located = located_max_gene = None
     if natural is not None:
         located = locate_pattern(natural, samples=samples, ranges=ranges, minimum_effort=optimum.activations)
+        located_max_gene = locate_pattern(natural, samples=samples_max_gene, ranges=ranges_max_gene, minimum_effort=optimum.activations)
     return SolutionSpace(
         angle_deg=float(angle_deg),
         target_torque_nm=float(target_torque_nm),
@@ -367,6 +422,8 @@ def solution_space(
         samples=samples,
         sample_torques_nm=torques,
         minimum_effort=optimum,
+        samples_max_gene=samples_max_gene,
         natural=located,
+        natural_max_gene=located_max_gene,
         info={"seed": int(seed), "method": "hit-and-run on the torque level set"},
     )

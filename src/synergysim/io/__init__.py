@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import importlib
 import inspect
-from pathlib import Path
 
 from synergysim.errors import InputError
 from synergysim.io._common import check_file

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from synergysim.errors import InputError, check_option
-from synergysim.recording import AuxSignal, Event, Recording, _normalise_label, canonical_muscle_name
+from synergysim.recording import AuxSignal, Recording, _normalise_label, canonical_muscle_name
 
 #: Names of the auxiliary signals a Recording may carry, with their units (see recording.py).
 AUX_UNITS: dict[str, str] = {"knee_angle": "deg", "torque": "N·m", "force": "N"}
@@ -222,8 +222,9 @@ def aux_to_convention(name: str, data, unit, *, source, label: str, notes: dict,
     else:
         factor = 1.0
         said = "no unit" if key in ("", "dimensionless") else f"unit {unit!r}"
-        notes[name] = (f"channel {label!r} gives {said}; values taken as {target} unscaled "
-                       f"(pass a calibration to change this)")
+        remedy = {"torque": "torque_nm_per_unit= (--torque-scale)", "force": "force_n_per_unit=",
+                  "knee_angle": "a mapping to drop it, or convert the file"}[name]
+        notes[name] = f"channel {label!r} gives {said}; values taken as {target} unscaled (calibrate with {remedy})"
     data = data * factor
     if name == "knee_angle":
         check_option("knee_angle_convention", knee_angle_convention, ANGLE_CONVENTIONS)
@@ -236,15 +237,6 @@ def aux_to_convention(name: str, data, unit, *, source, label: str, notes: dict,
 
 def make_aux(name, data, rate_hz, unit) -> AuxSignal:
     return AuxSignal(name=name, data=np.asarray(data, dtype=float), rate_hz=float(rate_hz), unit=unit)
-
-
-def check_finite(values, *, source, what: str, start_line: int | None = None) -> None:
-    """InputError naming the first NaN/infinite sample of ``values`` (1-D)."""
-    bad = ~np.isfinite(values)
-    if bad.any():
-        first = int(np.argmax(bad))
-        where = f" at line {first + start_line}" if start_line is not None else f" at sample {first}"
-        raise InputError(source, f"{what} has {int(bad.sum())} NaN or infinite values (first{where})")
 
 
 def finish_recording(*, emg, rate_hz, muscles, source, fmt, aux=None, events=None, metadata=None,
@@ -264,10 +256,6 @@ def finish_recording(*, emg, rate_hz, muscles, source, fmt, aux=None, events=Non
         wanted = [canonical_muscle_name(m) or m for m in required_muscles]
         recording.require_muscles(wanted)
     return recording
-
-
-def events_sorted(events) -> list[Event]:
-    return sorted(events, key=lambda e: e.time_s)
 
 
 def condition_from_file_name(path) -> dict:

@@ -7,7 +7,6 @@ path finds a problem, the offending line and column are located for the message.
 from __future__ import annotations
 
 import csv
-import io
 import re
 from pathlib import Path
 
@@ -81,7 +80,8 @@ def read_numeric_table(path: Path, *, delimiter: str, header: bool) -> tuple[lis
                    skip_blank_lines=True, engine="c", encoding="utf-8-sig")
     try:
         frame = pd.read_csv(path, **options)
-        if len(frame) and frame.shape[1] == n_columns and all(kind in "fiu" for kind in frame.dtypes.map(lambda d: d.kind)):
+        numeric = all(dtype.kind in "fiu" for dtype in frame.dtypes)
+        if len(frame) and frame.shape[1] == n_columns and numeric:
             values = frame.to_numpy(dtype=float)
             if np.isfinite(values).all():
                 return labels, values, first_data_line

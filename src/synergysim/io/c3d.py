@@ -74,7 +74,8 @@ def read_c3d(path, *, mapping=None, unit=None, unknown_channels="error", require
     units += [""] * (len(labels) - len(units))
 
     roles = resolve_channels(labels, source=path, mapping=mapping, unknown_channels=unknown_channels)
-    emg_roles = [r for r in roles if r.kind == "emg" or (r.kind == "unknown" and is_voltage_unit(unit or units[r.index]))]
+    emg_roles = [r for r in roles
+                 if r.kind == "emg" or (r.kind == "unknown" and is_voltage_unit(unit or units[r.index]))]
     rows = []
     for role in emg_roles:
         scale = volts_per_unit_option(unit) if unit is not None else volts_per_unit(

@@ -128,7 +128,8 @@ def read_spike2(path, *, mapping=None, unit=None, unknown_channels="error", requ
     rows = []
     for role in emg_roles:
         label, _, data, _, raw_unit = channels[role.index]
-        scale = volts_per_unit_option(unit) if unit is not None else volts_per_unit(raw_unit, source=path, channel=label)
+        scale = (volts_per_unit_option(unit) if unit is not None
+                 else volts_per_unit(raw_unit, source=path, channel=label))
         rows.append(data[:n] * scale)
 
     aux, notes = {}, {}

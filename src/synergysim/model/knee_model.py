@@ -23,6 +23,8 @@ from synergysim.recording import CANONICAL_MUSCLES, canonical_muscle_name
 KNEE_COORDINATE_CANDIDATES = ("knee_angle_r", "knee_flexion_r", "knee_r", "knee_angle", "knee_flexion")
 HIP_COORDINATE_CANDIDATES = ("hip_flexion_r", "hip_flexion")
 ANKLE_COORDINATE_CANDIDATES = ("ankle_angle_r", "ankle_angle")
+#: The weld of the pelvis to the bed in models built by synergysim (already supine).
+BED_JOINT = "bed"
 
 
 class KneeModel:
@@ -96,7 +98,7 @@ class KneeModel:
         return self._state
 
     def __getstate__(self):
-        data = self.__dict__.copy()
+        data = {k: v for k, v in self.__dict__.items() if not k.endswith("_cache")}
         data["_osim"] = None
         data["_state"] = None
         return data
@@ -140,7 +142,7 @@ class KneeModel:
         """Canonical name -> activation for the model's muscles (missing ones 0).
 
         Raises :class:`InputError` for unknown muscle names, non-numbers and values outside [0, 1].
-        Canonical muscles the model lacks are accepted only at activation 0.
+        Canonical muscles the model lacks (a user model without, e.g., MG) are ignored.
         """
         if activations is None:
             activations = {}
@@ -157,11 +159,8 @@ class KneeModel:
                 raise InputError(source, f"activation of {muscle} is not a number: {value!r}") from None
             if not (math.isfinite(number) and 0.0 <= number <= 1.0):
                 raise InputError(source, f"activation of {muscle} is {number:g}, outside [0, 1]")
-            if muscle not in values:
-                if number > 0:
-                    raise InputError(source, f"the model has no muscle {muscle} (has {', '.join(self.muscles)})")
-                continue
-            values[muscle] = number
+            if muscle in values:
+                values[muscle] = number
         return values
 
     def knee_muscles(self) -> tuple[str, ...]:
@@ -276,7 +275,9 @@ def load_model(path, *, knee_coordinate: str | None = None, flexion_sign: int | 
     Rajagopal ``recfem_r``, ...); unmatched muscles stay at zero activation (passive only). The
     hip flexion and ankle coordinates (``hip_flexion_r``, ``ankle_angle_r``) are held at the given
     angles (degrees), every other coordinate at 0 and locked; gravity is turned to point posterior
-    (-x of the model's ground, OpenSim's convention x = anterior), which is lying supine.
+    (-x of the model's ground, OpenSim's convention x = anterior), which is lying supine; a model
+    exported by synergysim (pelvis welded to a ``bed`` joint) already lies supine and keeps its
+    gravity.
 
     Parameters
     ----------
@@ -338,9 +339,12 @@ def load_model(path, *, knee_coordinate: str | None = None, flexion_sign: int | 
         coordinate.setDefaultLocked(True)
     knee.setDefaultValue(0.0)
     knee.setDefaultLocked(False)
-    g = model.getGravity()
-    magnitude = math.sqrt(g.get(0) ** 2 + g.get(1) ** 2 + g.get(2) ** 2)
-    model.setGravity(osim.Vec3(-magnitude, 0.0, 0.0))
+    if not model.getJointSet().contains(BED_JOINT):
+        # a standing model: lie it supine by turning gravity posterior (a model synergysim
+        # exported already lies on its bed)
+        g = model.getGravity()
+        magnitude = math.sqrt(g.get(0) ** 2 + g.get(1) ** 2 + g.get(2) ** 2)
+        model.setGravity(osim.Vec3(-magnitude, 0.0, 0.0))
     kwargs = dict(knee_coordinate=knee_coordinate, flexion_sign=flexion_sign, hip_flexion_deg=hip, ankle_deg=ankle)
     return KneeModel(model, knee_coordinate=knee_coordinate, flexion_sign=flexion_sign, hip_flexion_deg=hip,
                      ankle_deg=ankle, recipe=("load", (str(path),), kwargs), source=str(path))

@@ -14,11 +14,15 @@ activations in [0, 1].
 
 from __future__ import annotations
 
+from synergysim.protocol.counter_torque import (
+    CounterTorqueResult, ReleaseResult, counter_torque_protocol, release_knee,
+)
 from synergysim.protocol.fast import TorqueSurface, solve_thelen_equilibrium
 from synergysim.protocol.gravity import gravity_moment
 from synergysim.protocol.isometric import MuscleTorque, TorqueResult, isometric_knee_torque
 
 __all__ = [
-    "MuscleTorque", "TorqueResult", "TorqueSurface", "gravity_moment", "isometric_knee_torque",
+    "CounterTorqueResult", "MuscleTorque", "ReleaseResult", "TorqueResult", "counter_torque_protocol",
+    "release_knee", "TorqueSurface", "gravity_moment", "isometric_knee_torque",
     "solve_thelen_equilibrium",
 ]

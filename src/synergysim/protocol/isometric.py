@@ -11,7 +11,6 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 from typing import Mapping
 
-from synergysim.model._opensim import opensim_module
 
 
 @dataclass(frozen=True)
@@ -100,7 +99,6 @@ def isometric_knee_torque(model, angle_deg: float, activations: Mapping[str, flo
     """
     angle = model.check_angle(angle_deg)
     values = model.check_activations(activations)
-    osim = opensim_module()
     osim_model = model.osim_model
     state = model.state
     model.set_knee_angle(state, angle)
@@ -138,6 +136,5 @@ def isometric_knee_torque(model, angle_deg: float, activations: Mapping[str, flo
         from synergysim.protocol.gravity import gravity_moment
 
         gravity = gravity_moment(model, angle)
-    del osim
     return TorqueResult(angle_deg=angle, knee_torque_nm=float(total), muscles=ordered,
                         gravity_moment_nm=gravity, other_muscles_nm=float(other))

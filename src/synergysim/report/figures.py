@@ -27,7 +27,7 @@ def _pyplot():
 def figure_png(figure, *, dpi: int = 80) -> bytes:
     """The figure as PNG bytes."""
     buffer = io.BytesIO()
-    figure.savefig(buffer, format="png", dpi=dpi, bbox_inches="tight")
+    figure.savefig(buffer, format="png", dpi=dpi)
     return buffer.getvalue()
 
 
@@ -293,7 +293,7 @@ def leg_figure(tables, config):
     return figure
 
 
-def trial_localisation_figure(recording, localisation, *, max_points: int = 20000):
+def trial_localisation_figure(recording, localisation, *, max_points: int = 4000):
     """The paper's Fig. 5 for one recording: summed activity spectrogram, activity curve with the
     threshold, and the EMG with each trial's span (shaded) and centre (cross).
 
@@ -303,7 +303,8 @@ def trial_localisation_figure(recording, localisation, *, max_points: int = 2000
     figure, axes = plt.subplots(3, 1, figsize=(8, 5.4), sharex=True)
     times, freqs = np.asarray(localisation.times_s), np.asarray(localisation.frequencies_hz)
     power = np.asarray(localisation.spectrogram)
-    axes[0].pcolormesh(times, freqs, 10 * np.log10(power + np.finfo(float).tiny), shading="auto", cmap="viridis")
+    axes[0].imshow(10 * np.log10(power + np.finfo(float).tiny), origin="lower", aspect="auto", cmap="viridis",
+                   extent=(times[0], times[-1], freqs[0], freqs[-1]), interpolation="nearest")
     axes[0].set_ylabel("Hz")
     axes[0].set_ylim(0, min(freqs.max(), 500))
     axes[0].set_title("summed activity spectrogram (dB)", fontsize=9)
@@ -324,5 +325,5 @@ def trial_localisation_figure(recording, localisation, *, max_points: int = 2000
     axes[2].set_xlabel("time (s)")
     axes[2].legend(fontsize=6, ncol=len(recording.muscles), loc="upper right")
     axes[2].set_title(f"EMG with the {len(localisation.trials)} trials found (spans shaded, centres x)", fontsize=9)
-    figure.tight_layout()
+    figure.subplots_adjust(left=0.08, right=0.98, top=0.95, bottom=0.08, hspace=0.45)
     return figure

@@ -69,16 +69,18 @@ def fit_nmf(X, n_synergies: int, *, n_restarts: int = 10, random_state: int = 0,
 
     from sklearn.decomposition import NMF
     from sklearn.exceptions import ConvergenceWarning
+    from threadpoolctl import threadpool_limits
 
     best = None
-    for restart in range(n_restarts):
-        model = NMF(n_components=int(n_synergies), init="random", random_state=random_state + restart,
-                    max_iter=max_iter, tol=tol)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", ConvergenceWarning)
+    # muscle matrices are small (7 columns): threads cost more than they save
+    with threadpool_limits(limits=1), warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        for restart in range(n_restarts):
+            model = NMF(n_components=int(n_synergies), init="random", random_state=random_state + restart,
+                        max_iter=max_iter, tol=tol)
             C = model.fit_transform(X)
-        if best is None or model.reconstruction_err_ < best[0]:
-            best = (model.reconstruction_err_, C, model.components_)
+            if best is None or model.reconstruction_err_ < best[0]:
+                best = (model.reconstruction_err_, C, model.components_)
     error, C, W = best
     norms = np.linalg.norm(W, axis=1)
     norms[norms == 0] = 1.0

@@ -1,0 +1,192 @@
+"""``synergysim torque`` and ``synergysim model ...``: knee torque from activations, and the model.
+
+Thin commands over :mod:`synergysim.model` and :mod:`synergysim.protocol`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from synergysim.cli._output import emit_json, parse_float_list, parse_muscle_values
+
+_MODEL_HELP = "A user OpenSim model (.osim) instead of the built-in gait2392-based knee model."
+
+
+def _model_options(function):
+    options = [
+        click.option("--model", "model_path", type=click.Path(dir_okay=False), default=None, help=_MODEL_HELP),
+        click.option("--knee-coordinate", default=None, help="Knee coordinate of a user model (found when not given, e.g. knee_angle_r)."),
+        click.option("--hip-flexion", "hip_flexion_deg", type=float, default=0.0, show_default=True, help="Held hip flexion, degrees (0 = supine)."),
+        click.option("--ankle", "ankle_deg", type=float, default=0.0, show_default=True, help="Held ankle angle, degrees (0 = neutral, + = dorsiflexion)."),
+    ]
+    for option in reversed(options):
+        function = option(function)
+    return function
+
+
+def _knee_model(model_path, knee_coordinate, hip_flexion_deg, ankle_deg):
+    from synergysim.errors import InputError
+    from synergysim.model import build_knee_model, load_model
+
+    if model_path is None:
+        if knee_coordinate is not None:
+            raise InputError("--knee-coordinate", "only for a user model (--model PATH)")
+        return build_knee_model(hip_flexion_deg=hip_flexion_deg, ankle_deg=ankle_deg)
+    return load_model(Path(model_path), knee_coordinate=knee_coordinate, hip_flexion_deg=hip_flexion_deg,
+                      ankle_deg=ankle_deg)
+
+
+def _check_values(values: dict, option: str) -> None:
+    import math
+
+    from synergysim.errors import InputError
+
+    for muscle, value in values.items():
+        if not (math.isfinite(value) and 0.0 <= value <= 1.0):
+            raise InputError(option, f"activation of {muscle} is {value:g}, outside [0, 1]")
+
+
+@click.command("torque")
+@click.option("--angle", "angle_deg", type=float, required=True, help="Knee flexion angle, degrees (0 = straight).")
+@click.option("--activations", "activations_text", required=True, help="Muscle activations in [0, 1], e.g. RF=1,VL=0.8,VM=0.9 (muscles not given are 0).")
+@click.option("--method", type=click.Choice(["static", "counter-torque"]), default="static", show_default=True,
+              help="static: knee held, muscles equilibrated; counter-torque: the paper's protocol (forward dynamics).")
+@click.option("--search", type=click.Choice(["bisection", "ramp"]), default="bisection", show_default=True,
+              help="Counter-torque search: halve a bracket, or the paper's increasing ramp.")
+@_model_options
+@click.option("--json", "as_json", is_flag=True, help="Write one JSON document to stdout.")
+def torque_command(angle_deg, activations_text, method, search, model_path, knee_coordinate, hip_flexion_deg, ankle_deg, as_json):
+    """Knee torque (N·m, extension positive) of the muscles at --angle with --activations."""
+    from synergysim.protocol import counter_torque_protocol, isometric_knee_torque
+
+    values = parse_muscle_values(activations_text, "--activations")
+    _check_values(values, "--activations")
+    model = _knee_model(model_path, knee_coordinate, hip_flexion_deg, ankle_deg)
+    angle = model.check_angle(angle_deg, source="--angle")
+    values = model.check_activations(values, source="--activations")
+    static = isometric_knee_torque(model, angle, values)
+    document = {
+        "angle_deg": angle,
+        "method": method,
+        "model": model.source,
+        "hip_flexion_deg": model.hip_flexion_deg,
+        "ankle_deg": model.ankle_deg,
+        "knee_torque_nm": static.knee_torque_nm,
+        "gravity_moment_nm": static.gravity_moment_nm,
+        "other_muscles_nm": static.other_muscles_nm,
+        "muscles": [
+            {"muscle": e.muscle, "activation": e.activation, "moment_arm_m": e.moment_arm_m,
+             "tendon_force_n": e.tendon_force_n, "fibre_length_m": e.fibre_length_m, "torque_nm": e.torque_nm}
+            for e in static.muscles
+        ],
+        "conventions": "knee flexion deg (0 = straight); torques N·m and moment arms m, extension positive",
+    }
+    if method == "counter-torque":
+        result = counter_torque_protocol(model, angle, values, search=search)
+        document.update({
+            "knee_torque_nm": result.muscle_torque_nm,
+            "static_knee_torque_nm": static.knee_torque_nm,
+            "counter_torque_nm": result.counter_torque_nm,
+            "search": result.search,
+            "n_simulations": result.n_simulations,
+        })
+    if as_json:
+        emit_json(document)
+        return
+    click.echo(f"knee torque {document['knee_torque_nm']:.2f} N·m at {angle:g} deg ({method}); "
+               f"gravity moment {static.gravity_moment_nm:.2f} N·m")
+    if method == "counter-torque":
+        click.echo(f"counter torque {document['counter_torque_nm']:.2f} N·m after {document['n_simulations']} simulations")
+    for e in static.muscles:
+        click.echo(f"  {e.muscle:3s} a={e.activation:.2f}  r={100 * e.moment_arm_m:6.2f} cm  F={e.tendon_force_n:8.1f} N  "
+                   f"torque={e.torque_nm:8.2f} N·m")
+
+
+@click.group("model")
+def model_group():
+    """The musculoskeletal knee model: export it, its curves, a picture."""
+
+
+@model_group.command("export")
+@click.option("--out", "out_path", type=click.Path(dir_okay=False), required=True, help="The .osim file to write.")
+@click.option("--hip-flexion", "hip_flexion_deg", type=float, default=0.0, show_default=True, help="Held hip flexion, degrees.")
+@click.option("--ankle", "ankle_deg", type=float, default=0.0, show_default=True, help="Held ankle angle, degrees.")
+@click.option("--knee-joint", type=click.Choice(["gait2392", "pin"]), default="gait2392", show_default=True, help="gait2392's knee (translations follow the angle) or a pin.")
+@click.option("--mass", "mass_kg", type=float, default=None, help="Scale segment masses to this body mass, kg.")
+@click.option("--thigh-length", "thigh_length_m", type=float, default=None, help="Scale the femur to this hip-knee distance, m.")
+@click.option("--shank-length", "shank_length_m", type=float, default=None, help="Scale the tibia to this knee-ankle distance, m.")
+@click.option("--json", "as_json", is_flag=True, help="Write one JSON document to stdout.")
+def export_command(out_path, hip_flexion_deg, ankle_deg, knee_joint, mass_kg, thigh_length_m, shank_length_m, as_json):
+    """Write the knee model as an .osim file (OpenSim and its GUI load it)."""
+    from synergysim.model import build_knee_model
+
+    model = build_knee_model(hip_flexion_deg=hip_flexion_deg, ankle_deg=ankle_deg, knee_joint=knee_joint,
+                             mass_kg=mass_kg, thigh_length_m=thigh_length_m, shank_length_m=shank_length_m)
+    path = model.export(out_path)
+    document = {"out": str(path), "muscles": list(model.muscles), "knee_coordinate": model.knee_coordinate,
+                "angle_range_deg": list(model.angle_range_deg), "knee_joint": knee_joint}
+    if as_json:
+        emit_json(document)
+    else:
+        click.echo(f"wrote {path} (muscles {', '.join(model.muscles)}; knee {model.knee_coordinate}, "
+                   "negative in flexion as in gait2392)")
+
+
+@model_group.command("curves")
+@click.option("--angles", "angles_text", default="0,5,10,15,20,25,30,35,40,45,50,55,60,65,70,75,80,85,90,95,100",
+              show_default=False, help="Knee flexion angles, degrees (default 0 to 100 every 5).")
+@_model_options
+@click.option("--figure", "figure_path", type=click.Path(dir_okay=False), default=None, help="Also draw the curves to this image.")
+@click.option("--json", "as_json", is_flag=True, help="Write one JSON document to stdout.")
+def curves_command(angles_text, model_path, knee_coordinate, hip_flexion_deg, ankle_deg, figure_path, as_json):
+    """Moment arms of each muscle and maximal isometric torques over the knee angle."""
+    from synergysim.model.curves import model_curves, plot_curves
+
+    angles = parse_float_list(angles_text, "--angles")
+    model = _knee_model(model_path, knee_coordinate, hip_flexion_deg, ankle_deg)
+    for angle in angles:
+        model.check_angle(angle, source="--angles")
+    curves = model_curves(model, angles)
+    curves["model"] = model.source
+    if figure_path is not None:
+        plot_curves(curves).savefig(figure_path, dpi=120)
+        curves["figure"] = str(figure_path)
+    if as_json:
+        emit_json(curves)
+        return
+    click.echo("angle  " + "  ".join(f"{m:>6s}" for m in curves["moment_arm_m"]) + "   ext N·m  flex N·m")
+    for i, angle in enumerate(curves["angles_deg"]):
+        arms = "  ".join(f"{100 * v[i]:6.2f}" for v in curves["moment_arm_m"].values())
+        click.echo(f"{angle:5g}  {arms}   {curves['max_torque_nm']['extensors'][i]:7.1f}  "
+                   f"{curves['max_torque_nm']['flexors'][i]:8.1f}")
+
+
+@model_group.command("picture")
+@click.option("--out", "out_path", type=click.Path(dir_okay=False), required=True, help="Image file to write (png, svg, pdf).")
+@click.option("--angle", "angle_deg", type=float, default=60.0, show_default=True, help="Knee flexion angle, degrees.")
+@click.option("--activations", "activations_text", default="", help="Muscle activations colouring the paths, e.g. RF=1,VL=0.8.")
+@click.option("--counter-torque", "counter_torque_nm", type=float, default=None,
+              help="Counter torque to draw, N·m (default: the one holding the knee, muscles + gravity, static).")
+@_model_options
+def picture_command(out_path, angle_deg, activations_text, counter_torque_nm, model_path, knee_coordinate, hip_flexion_deg, ankle_deg):
+    """A sagittal picture of the leg: bones, muscles coloured by activation, counter torque arrow."""
+    from synergysim.model.picture import leg_picture
+    from synergysim.protocol import isometric_knee_torque
+
+    values = parse_muscle_values(activations_text, "--activations")
+    _check_values(values, "--activations")
+    model = _knee_model(model_path, knee_coordinate, hip_flexion_deg, ankle_deg)
+    angle = model.check_angle(angle_deg, source="--angle")
+    values = model.check_activations(values, source="--activations")
+    if counter_torque_nm is None:
+        static = isometric_knee_torque(model, angle, values)
+        counter_torque_nm = static.knee_torque_nm + static.gravity_moment_nm
+    leg_picture(model, angle, values, counter_torque_nm=counter_torque_nm).savefig(out_path, dpi=120)
+    click.echo(f"wrote {out_path}")
+
+
+def register(group) -> None:
+    group.add_command(torque_command)
+    group.add_command(model_group)

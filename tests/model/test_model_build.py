@@ -1,0 +1,170 @@
+"""Building, loading, exporting and pickling the knee model; physiology of the built model."""
+
+from __future__ import annotations
+
+import math
+import pickle
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from synergysim.errors import InputError
+from synergysim.model import build_knee_model, detect_flexion_sign, load_model, load_parameters
+from synergysim.protocol import gravity_moment, isometric_knee_torque
+
+
+
+def test_import_synergysim_model_does_not_import_opensim():
+    code = "import sys, synergysim.model, synergysim.protocol; print('opensim' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
+def test_built_model_has_the_seven_muscles_and_the_knee(knee_model):
+    assert knee_model.muscles == ("RF", "VL", "VM", "ST", "BF", "MG", "TA")
+    assert knee_model.knee_coordinate == "knee_angle_r" and knee_model.flexion_sign == -1
+    assert knee_model.angle_range_deg == pytest.approx((-10.0, 120.0), abs=1e-5)
+    osim_model = knee_model.osim_model
+    for i in range(osim_model.getMuscles().getSize()):
+        assert osim_model.getMuscles().get(i).getConcreteClassName() == "Thelen2003Muscle"
+    # hip and ankle held; only the knee moves
+    coordinates = osim_model.getCoordinateSet()
+    assert coordinates.get("hip_flexion_r").getDefaultLocked() and coordinates.get("ankle_angle_r").getDefaultLocked()
+    assert not coordinates.get("knee_angle_r").getDefaultLocked()
+
+
+def test_parameter_table_is_complete_and_cited():
+    table = load_parameters()
+    assert set(table["muscles"]) == {"RF", "VL", "VM", "ST", "BF", "MG", "TA"}
+    kinds = {p["kind"] for m in ("RF", "VL", "VM") for p in table["muscles"][m]["path"]}
+    assert kinds == {"fixed", "conditional", "moving"}  # the knee-angle-dependent quadriceps points
+    from importlib import resources
+
+    text = resources.files("synergysim.model").joinpath("data").joinpath("gait2392_knee.toml").read_text()
+    for source in ("Delp", "Anderson & Pandy", "Thelen"):
+        assert source in text
+
+
+def test_bad_parameter_table_is_an_input_error(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[model]\nname = 'x'\n")
+    with pytest.raises(InputError, match="bodies"):
+        load_parameters(bad)
+    broken = tmp_path / "broken.toml"
+    broken.write_text("this is = = not toml")
+    with pytest.raises(InputError, match="TOML"):
+        load_parameters(broken)
+
+
+@pytest.mark.parametrize("options, name", [
+    ({"hip_flexion_deg": 200}, "hip_flexion_deg"), ({"ankle_deg": "x"}, "ankle_deg"),
+    ({"knee_joint": "hinge"}, "knee_joint"), ({"mass_kg": -3}, "mass_kg"),
+])
+def test_bad_build_options_are_input_errors(options, name):
+    with pytest.raises(InputError) as error:
+        build_knee_model(**options)
+    assert error.value.source == name
+
+
+def test_load_model_bad_files(tmp_path, gait2392_osim):
+    with pytest.raises(InputError, match="not found"):
+        load_model(tmp_path / "missing.osim")
+    junk = tmp_path / "junk.osim"
+    junk.write_text("<OpenSimDocument><Model name='x'><broken")
+    with pytest.raises(InputError) as error:
+        load_model(junk)
+    assert str(junk) in str(error.value)
+    with pytest.raises(InputError, match="no coordinate"):
+        load_model(gait2392_osim, knee_coordinate="elbow_flexion")
+
+
+def test_flexion_sign_is_detected_from_the_range():
+    assert detect_flexion_sign(math.radians(-120), math.radians(10)) == -1  # gait2392
+    assert detect_flexion_sign(0.0, math.radians(140)) == 1  # Rajagopal 2015: flexion positive
+    assert detect_flexion_sign(math.radians(-5), math.radians(150)) == 1
+
+
+def test_given_flexion_sign_overrides_detection(gait2392_osim):
+    flipped = load_model(gait2392_osim, flexion_sign=1)
+    assert flipped.angle_range_deg == pytest.approx((-120.0, 10.0), abs=1e-5)
+    # with the wrong sign the quadriceps' "extension" moment arm turns negative
+    result = isometric_knee_torque(flipped, -60.0, {}, include_gravity=False)
+    assert result.muscle("VL").moment_arm_m < 0
+
+
+def test_export_loads_in_opensim_and_gives_the_same_torques(knee_model, tmp_path):
+    import opensim
+
+    path = knee_model.export(tmp_path / "knee.osim")
+    loaded = opensim.Model(str(path))
+    loaded.initSystem()
+    assert loaded.getMuscles().getSize() == 7
+    again = load_model(path)
+    activations = {"RF": 1.0, "VL": 0.8, "VM": 0.9, "ST": 0.1, "BF": 0.1}
+    for angle in (10.0, 75.0):
+        a = isometric_knee_torque(knee_model, angle, activations)
+        b = isometric_knee_torque(again, angle, activations)
+        assert b.knee_torque_nm == pytest.approx(a.knee_torque_nm, rel=1e-9)
+        assert b.gravity_moment_nm == pytest.approx(a.gravity_moment_nm, rel=1e-6)
+    with pytest.raises(InputError):
+        knee_model.export(tmp_path / "knee.txt")
+
+
+def test_model_pickles_as_its_recipe(knee_model):
+    clone = pickle.loads(pickle.dumps(knee_model))
+    assert clone._osim is None  # rebuilt on first use
+    a = isometric_knee_torque(knee_model, 40.0, {"VM": 0.7})
+    b = isometric_knee_torque(clone, 40.0, {"VM": 0.7})
+    assert b.knee_torque_nm == pytest.approx(a.knee_torque_nm, rel=1e-12)
+
+
+def test_scaling_to_a_subject():
+    scaled = build_knee_model(mass_kg=2 * 75.16, thigh_length_m=0.45, shank_length_m=0.45)
+    base = build_knee_model()
+    # gravity moment: twice the mass, longer shank -> more than twice the moment
+    ratio = gravity_moment(scaled, 0.0) / gravity_moment(base, 0.0)
+    assert 2.0 < ratio < 2.0 * (0.45 / 0.43) ** 1.2
+    # OpenSim's scaling stretches the muscles' fibre and tendon slack lengths with the path
+    rf_scaled = scaled.osim_model.getMuscles().get("rect_fem_r")
+    rf_base = base.osim_model.getMuscles().get("rect_fem_r")
+    assert rf_scaled.getTendonSlackLength() > rf_base.getTendonSlackLength()
+
+
+def test_quadriceps_moment_arms_are_physiological(knee_model):
+    """Quadriceps moment arms of 2-6 cm over 0-90 deg (Buford et al. 1997, IEEE Trans Rehabil Eng
+    5:367-379; Herzog & Read 1993, J Anat 182:213-230: ~3-5 cm)."""
+    for angle in np.arange(0.0, 91.0, 10.0):
+        result = isometric_knee_torque(knee_model, angle, {}, include_gravity=False)
+        for muscle in ("RF", "VL", "VM"):
+            assert 0.02 <= result.muscle(muscle).moment_arm_m <= 0.06, (muscle, angle)
+        for muscle in ("ST", "BF", "MG"):
+            assert result.muscle(muscle).moment_arm_m < 0, (muscle, angle)
+
+
+def test_maximal_quadriceps_torque_of_an_adult_is_physiological(knee_model):
+    """120-350 N·m at 60 deg: adult isometric knee-extension MVC torque peaks near 60-70 deg at
+    about 150-300 N·m (Pincivero et al. 2004, J Biomech 37:1689-1697; Kooistra et al. 2007,
+    J Electromyogr Kinesiol 17:246-256; Anderson et al. 2007, J Biomech 40:3105-3113)."""
+    result = isometric_knee_torque(knee_model, 60.0, {"RF": 1.0, "VL": 1.0, "VM": 1.0})
+    assert 120.0 <= result.knee_torque_nm <= 350.0
+
+
+def test_more_extensor_activation_gives_more_extension_torque(knee_model):
+    for muscle in ("RF", "VL", "VM"):
+        torques = [isometric_knee_torque(knee_model, 45.0, {muscle: a}, include_gravity=False).knee_torque_nm
+                   for a in (0.0, 0.25, 0.5, 0.75, 1.0)]
+        assert np.all(np.diff(torques) > 0), muscle
+    flexion = [isometric_knee_torque(knee_model, 45.0, {"ST": a}, include_gravity=False).knee_torque_nm
+               for a in (0.0, 0.5, 1.0)]
+    assert np.all(np.diff(flexion) < 0)
+
+
+def test_tibialis_anterior_has_no_knee_moment(knee_model):
+    for angle in (0.0, 45.0, 90.0):
+        active = isometric_knee_torque(knee_model, angle, {"TA": 1.0}, include_gravity=False)
+        rest = isometric_knee_torque(knee_model, angle, {}, include_gravity=False)
+        assert abs(active.muscle("TA").moment_arm_m) < 1e-9
+        assert active.muscle("TA").tendon_force_n > 300  # it pulls, on the ankle only
+        assert active.knee_torque_nm == pytest.approx(rest.knee_torque_nm, abs=1e-6)

@@ -1,0 +1,89 @@
+"""The fast vectorised evaluator held to OpenSim's static torque."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from synergysim.errors import InputError
+from synergysim.protocol import TorqueSurface, isometric_knee_torque
+from synergysim.recording import CANONICAL_MUSCLES
+
+
+def _patterns(seed=3, n=40):
+    rng = np.random.default_rng(seed)
+    angles = rng.uniform(-5.0, 115.0, n)
+    activations = rng.uniform(0.0, 1.0, (n, 7))
+    activations[rng.uniform(size=activations.shape) < 0.3] = 0.0
+    activations[:5] = [[1, 1, 1, 0, 0, 0, 0], [0, 0, 0, 1, 1, 1, 0], [0] * 7, [1] * 7, [0.005] * 7]
+    return angles, activations
+
+
+def test_surface_agrees_with_opensim(knee_model, surface):
+    angles, activations = _patterns()
+    exact = surface.evaluate(angles, activations)
+    fast = surface.muscle_torque(angles, activations)
+    for i, (angle, pattern) in enumerate(zip(angles, activations)):
+        reference = isometric_knee_torque(knee_model, angle, dict(zip(CANONICAL_MUSCLES, pattern)), include_gravity=False)
+        tolerance = max(0.5, 0.01 * abs(reference.knee_torque_nm))
+        assert fast[i] == pytest.approx(reference.knee_torque_nm, abs=tolerance)
+        assert exact["muscle_torque_nm"][i] == pytest.approx(reference.knee_torque_nm, abs=0.02)
+        for j, entry in enumerate(reference.muscles):
+            assert exact["tendon_force_n"][i, j] == pytest.approx(entry.tendon_force_n, abs=0.05, rel=1e-4)
+            assert exact["fibre_length_m"][i, j] == pytest.approx(entry.fibre_length_m, abs=1e-5)
+            assert exact["moment_arm_m"][i, j] == pytest.approx(entry.moment_arm_m, abs=2e-5)
+
+
+def test_surface_gravity_agrees_with_opensim(knee_model, surface):
+    from synergysim.protocol import gravity_moment
+
+    for angle in (0.0, 17.3, 60.0, 99.0):
+        assert surface.gravity_moment(angle) == pytest.approx(gravity_moment(knee_model, angle), abs=0.01)
+
+
+def test_surface_broadcasts(surface):
+    angles = np.array([0.0, 30.0, 60.0])
+    pattern = np.array([1, 0.5, 0.5, 0, 0, 0, 0])
+    one_pattern = surface.muscle_torque(angles, pattern)
+    assert one_pattern.shape == (3,)
+    many = surface.muscle_torque(60.0, np.tile(pattern, (4, 1)))
+    assert many.shape == (4,) and np.allclose(many, one_pattern[2])
+    grid = surface.muscle_torque(angles[:, None], np.tile(pattern, (3, 5, 1)))
+    assert grid.shape == (3, 5) and np.allclose(grid[:, 0], one_pattern)
+
+
+def test_surface_monotone_in_extensor_activation(surface):
+    levels = np.linspace(0, 1, 21)
+    patterns = np.zeros((21, 7))
+    patterns[:, 1] = levels  # VL
+    torques = surface.muscle_torque(45.0, patterns)
+    assert np.all(np.diff(torques) > 0)
+    ta = np.zeros((2, 7))
+    ta[1, 6] = 1.0
+    assert np.ptp(surface.muscle_torque(45.0, ta)) < 1e-9  # TA: no knee moment
+
+
+def test_surface_max_torques(knee_model, surface):
+    maxima = surface.max_torques(60.0)
+    reference = isometric_knee_torque(knee_model, 60.0, {"RF": 1, "VL": 1, "VM": 1}, include_gravity=False)
+    assert float(maxima["extensors_nm"]) == pytest.approx(reference.knee_torque_nm, rel=0.01)
+    assert float(maxima["flexors_nm"]) < 0
+
+
+def test_surface_bad_input(surface):
+    with pytest.raises(InputError, match="range"):
+        surface.muscle_torque(170.0, np.zeros(7))
+    with pytest.raises(InputError, match="\\[0, 1\\]"):
+        surface.muscle_torque(30.0, np.full(7, 1.2))
+    with pytest.raises(InputError, match="7 muscles"):
+        surface.muscle_torque(30.0, np.zeros(5))
+    with pytest.raises(InputError):
+        TorqueSurface(surface.model, step_deg=0.0)
+
+
+def test_surface_pickles(surface):
+    import pickle
+
+    clone = pickle.loads(pickle.dumps(surface))
+    pattern = np.array([0.3, 0.9, 0.2, 0.1, 0, 0, 0])
+    assert clone.muscle_torque(50.0, pattern) == pytest.approx(surface.muscle_torque(50.0, pattern))

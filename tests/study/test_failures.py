@@ -1,0 +1,95 @@
+"""Faults and bad input: failed recordings are listed and the run goes on (exit 3); an unusable
+study or configuration is one line and exit code 2."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+
+import pandas as pd
+import pytest
+
+from synergysim.errors import InputError
+from synergysim.study import load_config, run_study
+
+
+def run_cli(*args, timeout=600):
+    return subprocess.run([sys.executable, "-m", "synergysim", *map(str, args)], capture_output=True, text=True, timeout=timeout)
+
+
+@pytest.fixture(scope="module")
+def damaged_study(small_study, tmp_path_factory):
+    """The small study with one corrupt file (random bytes) and one truncated file (cut mid-line)."""
+    folder = tmp_path_factory.mktemp("damaged") / "study"
+    shutil.copytree(small_study[0], folder)
+    corrupt = folder / "Supine/60deg/p2/p2_60deg.csv"
+    corrupt.write_bytes(os.urandom(4096))
+    truncated = folder / "Supine/0deg/p1/p1_0deg.csv"
+    data = truncated.read_bytes()
+    truncated.write_bytes(data[: len(data) // 3])
+    return folder, {"Supine/60deg/p2/p2_60deg.csv", "Supine/0deg/p1/p1_0deg.csv"}
+
+
+def test_corrupt_and_truncated_files_are_listed_and_the_rest_analysed(damaged_study, serial_run, test_config, tmp_path):
+    folder, bad = damaged_study
+    out = tmp_path / "out"
+    completed = run_cli("run", folder, "--out", out, "--config", test_config, "--quiet")
+    assert completed.returncode == 3, completed.stderr
+    assert "Traceback" not in completed.stderr
+    failures = pd.read_csv(out / "failures.csv")
+    assert len(failures) == 2
+    assert set(failures["file"]) == bad
+    assert failures["reason"].str.contains("truncated").any()
+    # everything else is there, and the good recordings' trials and torques are found
+    recordings = pd.read_parquet(out / "recordings.parquet")
+    assert set(recordings["recording"]) == {r for r in serial_run[0].tables["recordings"]["recording"]} - bad
+    for name in ("trials", "activations", "torques", "evolved", "comparison", "correlations", "synergies"):
+        table = pd.read_parquet(out / f"{name}.parquet")
+        assert len(table) and not set(table["recording"] if "recording" in table else []) & bad, name
+    torques = pd.read_parquet(out / "torques.parquet")
+    assert len(torques) == sum(1 for _ in pd.read_parquet(out / "trials.parquet").itertuples())
+    report = (out / "report.html").read_text()
+    for name in bad:
+        assert name in report
+
+
+def test_study_without_a_usable_recording_exits_2(tmp_path):
+    folder = tmp_path / "study" / "Supine" / "0deg" / "p1"
+    folder.mkdir(parents=True)
+    (folder / "p1_0deg.csv").write_bytes(os.urandom(2048))
+    completed = run_cli("run", tmp_path / "study", "--out", tmp_path / "out")
+    assert completed.returncode == 2
+    last = completed.stderr.strip().splitlines()[-1]
+    assert last.startswith("synergysim: error:") and "no usable recording" in last
+    assert "Traceback" not in completed.stderr and completed.stderr.count("error:") == 1
+    assert pd.read_csv(tmp_path / "out" / "failures.csv")["file"].tolist() == ["Supine/0deg/p1/p1_0deg.csv"]
+
+
+def test_missing_study_folder_exits_2(tmp_path):
+    completed = run_cli("run", tmp_path / "nowhere", "--out", tmp_path / "out")
+    assert completed.returncode == 2 and "nowhere" in completed.stderr and "Traceback" not in completed.stderr
+
+
+@pytest.mark.parametrize("text, expected", [
+    ("[evolve]\ngenerations = \"many\"\n", "[evolve] generations must be a number"),
+    ("[evolve]\nno_such_option = 1\n", "unknown option [evolve] no_such_option"),
+    ("[nonsense]\n", "unknown section [nonsense]"),
+    ("[torque]\nmethod = \"guess\"\n", "[torque] method: allowed values are"),
+    ("[evolve\n", "not valid TOML"),
+])
+def test_bad_config_exits_2_naming_the_file(small_study, tmp_path, text, expected):
+    config = tmp_path / "bad.toml"
+    config.write_text(text)
+    completed = run_cli("run", small_study[0], "--out", tmp_path / "out", "--config", config)
+    assert completed.returncode == 2
+    assert completed.stderr.count("\n") == 1
+    assert str(config) in completed.stderr and expected in completed.stderr
+    with pytest.raises(InputError, match="bad.toml"):
+        load_config(config)
+
+
+def test_workers_and_scheduler_together_is_bad_input(small_study, tmp_path):
+    with pytest.raises(InputError, match="not both"):
+        run_study(small_study[0], out=tmp_path / "out", workers=2, scheduler="tcp://127.0.0.1:1", progress="none")
