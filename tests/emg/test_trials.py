@@ -125,3 +125,16 @@ def test_window_longer_than_recording_names_the_file():
     with pytest.raises(InputError) as error:
         localise_trials(recording, window_s=1.0)
     assert error.value.source == "short.csv"
+
+
+def test_a_stray_burst_in_a_rest_does_not_stretch_a_trial(make_emg):
+    recording, truth = make_emg(n_trials=3, rest_s=20.0, seed=8)
+    # a 1.5 s burst of RF activity in the middle of the second rest
+    emg = recording.emg.copy()
+    first = int((truth["trials"][1]["end_s"] + 9.0) * recording.rate_hz)
+    emg[0, first:first + int(1.5 * recording.rate_hz)] += 1e-3 * np.random.default_rng(0).standard_normal(
+        int(1.5 * recording.rate_hz))
+    noisy = Recording(emg=emg, rate_hz=recording.rate_hz, muscles=recording.muscles)
+    found = locate_recording_activity(noisy, n_trials=3)
+    assert_matches_truth(found.trials, truth["trials"])
+    assert any("longest are kept" in note for note in found.notes)

@@ -15,6 +15,8 @@ What this implementation adds, each a keyword with the default given:
   and **no trial** is returned (never ``k`` invented ones).
 - Runs of events shorter than ``min_event_run_s`` are dropped before clustering (a movement or
   electrode artefact is short; a 5 s contraction is not).
+- **More bouts than k** (a stray movement in a rest): bouts closer than ``max_gap_s`` are joined,
+  then the k longest bouts are kept, so a stray burst never stretches a trial over a rest.
 - **Fewer contractions than k.** Events separated by less than ``min_rest_s`` belong to one
   *bout* of activity; K-means never gets more clusters than there are bouts, clusters whose events
   are closer than ``min_rest_s`` are merged, and clusters shorter than ``min_trial_s`` are
@@ -147,6 +149,7 @@ def locate_activity(
     min_event_run_s: float = 0.5,
     min_rest_s: float = 1.0,
     min_trial_s: float = 1.0,
+    max_gap_s: float = 3.0,
     max_trials: int = 20,
     random_state: int = 0,
     n_init: int = 10,
@@ -176,6 +179,10 @@ def locate_activity(
         Events closer than this (s) belong to the same contraction.
     min_trial_s : float, default=1.0
         Clusters spanning less than this (s) are rejected.
+    max_gap_s : float, default=3.0
+        Only when there are more bouts than ``n_trials``: bouts closer than this (s) are joined
+        (one contraction with a dip), then the ``n_trials`` longest are kept (a stray movement
+        is short; a contraction, even a weak one, lasts).
     random_state, n_init : int
         K-means seed and restarts (scikit-learn ``KMeans``).
 
@@ -216,8 +223,26 @@ def locate_activity(
         notes.append("no activity lasting long enough to be a contraction")
         return result
 
-    gaps = np.diff(event_times)
-    n_bouts = int(np.sum(gaps >= min_rest_s)) + 1
+    bouts = np.split(event_times, np.flatnonzero(np.diff(event_times) >= min_rest_s) + 1)
+    if n_trials != "auto" and len(bouts) > int(n_trials):
+        # more bouts than trials: first join fragments of one contraction, then keep the longest
+        joined = [bouts[0]]
+        for bout in bouts[1:]:
+            if bout.min() - joined[-1].max() < max_gap_s:
+                joined[-1] = np.concatenate([joined[-1], bout])
+            else:
+                joined.append(bout)
+        if len(joined) > int(n_trials):
+            keep = sorted(np.argsort([-len(b) for b in joined], kind="stable")[: int(n_trials)])
+            for i in sorted(set(range(len(joined))) - set(keep)):
+                notes.append(f"dropped a {len(joined[i]) * hop_s:.2f} s bout of activity at {joined[i].min():.2f} s "
+                             f"(more bouts than the {n_trials} trials; the longest are kept)")
+            joined = [joined[i] for i in keep]
+        event_times = np.concatenate(joined)
+        kept = np.isin(times, event_times)
+        result.events = events & kept
+        bouts = joined
+    n_bouts = len(bouts)
     if n_trials == "auto":
         k = _choose_k_by_silhouette(event_times, max_k=min(max_trials, n_bouts), random_state=random_state, n_init=n_init)
     else:

@@ -1,0 +1,90 @@
+"""The HTML report: one self-contained file, rendered from stored results only, that a browser opens
+without errors and with every image loaded."""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from browser import check_page, find_chromium  # noqa: E402
+from synergysim.report import write_report  # noqa: E402
+from synergysim.report.html import SECTIONS  # noqa: E402
+from synergysim.study import run_study  # noqa: E402
+
+CONFIG = {"evolve": {"solver": "static-opt"}, "report": {"dpi": 40, "localisation_figures": 1}}
+
+
+@pytest.fixture(scope="module")
+def run_with_a_failure(tmp_path_factory):
+    """A 1 subject x 2 angles x 3 trials study plus one corrupt file, run once: (output folder, study)."""
+    from synergysim.synthetic import write_study
+
+    root = tmp_path_factory.mktemp("report")
+    study = root / "study"
+    write_study(study, subjects=1, angles=(0, 60), trials=3, seed=5)
+    corrupt = study / "Supine" / "20deg" / "p1" / "p1_20deg.csv"
+    corrupt.parent.mkdir(parents=True)
+    corrupt.write_bytes(os.urandom(1000))
+    result = run_study(study, CONFIG, out=root / "out", progress="none")
+    assert result.exit_code == 3
+    return root / "out", study
+
+
+def test_report_is_self_contained_with_every_section(run_with_a_failure):
+    out, _ = run_with_a_failure
+    page = (out / "report.html").read_text()
+    for key, title in SECTIONS:
+        assert f'id="{key}"' in page and title in page
+    sources = re.findall(r'(?:src|href)="([^"]*)"', page)
+    assert sources and all(s.startswith(("data:", "#")) for s in sources), [s[:40] for s in sources if not s.startswith(("data:", "#"))]
+    # the failure is named, with its reason, and the glance says the run was incomplete
+    assert "Supine/20deg/p1/p1_20deg.csv" in page and "binary file of unknown format" in page
+    assert "1 failure(s)" in page
+    # one localisation figure inline, the other a click away
+    assert page.count("<details><summary>Supine/") == 1
+
+
+def test_report_renders_from_stored_results_alone(run_with_a_failure, tmp_path):
+    out, study = run_with_a_failure
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy)
+    shutil.rmtree(copy / "cache")
+    (copy / "report.html").unlink()
+    moved = tmp_path / "study-moved-away"
+    shutil.move(study, moved)  # neither the study nor the cache is needed to render
+    try:
+        write_report(copy)
+    finally:
+        shutil.move(moved, study)
+    assert (copy / "report.html").read_bytes() == (out / "report.html").read_bytes()
+
+
+def test_report_passes_the_browser_test(run_with_a_failure, tmp_path):
+    if find_chromium() is None:
+        pytest.skip("chromium is not installed (apt-get install chromium)")
+    out, _ = run_with_a_failure
+    screenshot = out / "report.png"
+    page = check_page(out / "report.html", screenshot)
+    assert page["errors"] == []
+    assert page["title"] == "synergysim report"
+    assert len(page["images"]) >= 8
+    assert all(image["complete"] and image["naturalWidth"] > 0 for image in page["images"]), page["images"]
+    assert screenshot.stat().st_size > 10_000
+
+
+def test_browser_check_catches_errors_and_broken_images(tmp_path):
+    """The check itself can fail: a page with a script error and an undecodable image."""
+    if find_chromium() is None:
+        pytest.skip("chromium is not installed (apt-get install chromium)")
+    bad = tmp_path / "bad.html"
+    bad.write_text('<!DOCTYPE html><html><head><link rel="icon" href="data:,"><title>bad</title></head><body>'
+                   '<img alt="broken" src="data:image/png;base64,AAAA"><script>undefinedFunction();</script></body></html>')
+    page = check_page(bad, tmp_path / "bad.png")
+    assert len(page["errors"]) == 1 and "undefinedFunction" in page["errors"][0]
+    assert page["images"] == [{"alt": "broken", "complete": True, "naturalWidth": 0}]
