@@ -171,3 +171,22 @@ def test_options_are_checked(study_and_truth):
         compute_activations([recording], muscles=["XX"])
     with pytest.raises(InputError, match="recordings"):
         compute_activations([])
+
+
+def test_flat_reference_muscle_gives_nan_and_a_note_not_a_crash():
+    recording, _ = simulate_recording(subject="p1", knee_angle_deg=0, seed=6, n_trials=2)
+    emg = recording.emg.copy()
+    emg[recording.muscles.index("RF")] = 0.0
+    broken = Recording(emg=emg, rate_hz=recording.rate_hz, muscles=recording.muscles, subject="p1", source="rf_flat.csv")
+    result = compute_activations([broken], method="paper")
+    assert result.table["activation"].isna().all() and len(result.table) == 2 * 7
+    assert any("no usable reference" in note for note in result.notes)
+    standard = compute_activations([broken], method="standard")  # per-muscle references: only RF is lost
+    assert standard.table.set_index("muscle")["activation"].drop("RF").notna().all()
+
+
+def test_methods_text_states_the_options(results):
+    paper = results["paper"].methods_text()
+    assert f"{results['paper'].cutoff_hz:.0f} Hz" in paper and "RF feature" in paper and "K-means (k = 6)" in paper
+    standard = results["standard"].methods_text()
+    assert "20-450 Hz" in standard and "6 Hz" in standard and "each muscle's maximum over the subject" in standard

@@ -108,3 +108,18 @@ def test_console_command_in_a_fresh_process(study_dir):
                           capture_output=True, text=True, timeout=300)
     assert done.returncode == 2 and done.stdout == ""
     assert done.stderr.strip().count("\n") == 0 and "nothing.csv" in done.stderr
+
+
+def test_activations_with_given_trial_times(study_dir, tmp_path, run):
+    out, truth = study_dir
+    rec = truth["recordings"][0]
+    times = tmp_path / "times.csv"
+    pd.DataFrame({"recording": [rec["file"]] * 2, "start_s": [t["start_s"] for t in rec["trials"][:2]],
+                  "end_s": [t["end_s"] for t in rec["trials"][:2]]}).to_csv(times, index=False)
+    done = run("activations", out / rec["file"], "--times", times, "--json")
+    assert done.returncode == 0, done.stderr
+    rows = json.loads(done.stdout)["activations"]
+    assert sorted({r["trial"] for r in rows}) == [1, 2]
+    assert sorted({r["start_s"] for r in rows}) == [t["start_s"] for t in rec["trials"][:2]]
+    done = run("activations", out / rec["file"], "--times", times, "--event", "x")
+    assert done.returncode == 2 and "--times" in done.stderr

@@ -71,7 +71,12 @@ def test_spectrum_and_correlation_figures(small_study, tmp_path):
     assert [t.get_text() for t in ax.get_xticklabels()] == list(small_study.recordings[0].muscles)
 
 
-def test_figures_leave_pyplot_alone():
-    import sys
+def test_figures_leave_pyplot_alone(small_study):
+    import matplotlib.pyplot as plt
 
-    assert "matplotlib.pyplot" not in sys.modules or not sys.modules["matplotlib.pyplot"].get_fignums()
+    before = set(plt.get_fignums())
+    recording = small_study.recordings[1]
+    found = locate_recording_activity(recording, n_trials=3)
+    figures = [plot_activity_spectrogram(found), plot_activity_curve(found), plot_trials(recording, found.trials)]
+    assert all(isinstance(f, Figure) for f in figures)
+    assert set(plt.get_fignums()) == before  # no figure registered with pyplot

@@ -45,6 +45,20 @@ def _truncated_uci(tmp_path, request):
     return path, {}, "truncated: channel 'RF' has"
 
 
+def _truncated_c3d(tmp_path, request):
+    full = request.getfixturevalue("c3d_file").read_bytes()
+    path = tmp_path / "cut.c3d"
+    path.write_bytes(full[: len(full) * 2 // 3])  # ezc3d alone would read fewer samples without a word
+    return path, {}, "truncated"
+
+
+def _truncated_edf(tmp_path, request):
+    full = request.getfixturevalue("edf_file").read_bytes()
+    path = tmp_path / "cut.edf"
+    path.write_bytes(full[: len(full) // 2])
+    return path, {}, "truncated"
+
+
 def _non_numeric(tmp_path, request):
     path = write_leeds_csv(tmp_path / "p1_0deg.csv")
     lines = path.read_text().splitlines()
@@ -88,6 +102,8 @@ CASES = {
     "truncated leeds csv": _truncated_leeds_csv,
     "truncated smr": _truncated_smr,
     "truncated uci": _truncated_uci,
+    "truncated c3d": _truncated_c3d,
+    "truncated edf": _truncated_edf,
     "non-numeric cell": _non_numeric,
     "nan": _nan,
     "time not increasing": _time_not_increasing,

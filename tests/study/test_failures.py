@@ -3,6 +3,7 @@ study or configuration is one line and exit code 2."""
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import subprocess
@@ -35,9 +36,12 @@ def damaged_study(small_study, tmp_path_factory):
 def test_corrupt_and_truncated_files_are_listed_and_the_rest_analysed(damaged_study, serial_run, test_config, tmp_path):
     folder, bad = damaged_study
     out = tmp_path / "out"
-    completed = run_cli("run", folder, "--out", out, "--config", test_config, "--quiet")
+    completed = run_cli("run", folder, "--out", out, "--config", test_config, "--quiet", "--json")
     assert completed.returncode == 3, completed.stderr
     assert "Traceback" not in completed.stderr
+    summary = json.loads(completed.stdout)  # stdout is exactly one JSON document
+    assert summary["exit_code"] == 3 and {f["file"] for f in summary["failures"]} == bad
+    assert summary["report"] == str(out / "report.html")
     failures = pd.read_csv(out / "failures.csv")
     assert len(failures) == 2
     assert set(failures["file"]) == bad

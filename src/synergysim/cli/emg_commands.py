@@ -64,22 +64,55 @@ def trials_command(file, n_trials, as_json):
         click.echo(f"  note: {note}")
 
 
+def _given_trials(recordings, times, event, event_end, duration):
+    """recording id -> trials from ``--times`` or ``--event`` (None when neither is given)."""
+    from synergysim.emg.activations import recording_id
+    from synergysim.emg.trials import trials_from_events, trials_from_table
+
+    if times and event:
+        raise InputError("--times", "give either --times or --event, not both")
+    if not (times or event):
+        if event_end or duration is not None:
+            raise InputError("--event", "--event-end and --duration need --event")
+        return None
+    ids = [recording_id(r, i) for i, r in enumerate(recordings)]
+    if times:
+        import pandas as pd
+
+        try:
+            table = pd.read_csv(times)
+        except (OSError, ValueError) as error:
+            raise InputError(times, f"cannot read the trial times: {error}") from None
+        if "recording" not in table.columns and len(ids) > 1:
+            raise InputError(times, "a study needs a 'recording' column saying which file each trial is in")
+        return {rid: trials_from_table(table, recording=rid, source=times) for rid in ids}
+    return {rid: trials_from_events(r, name=event, end_name=event_end, duration_s=duration)
+            for rid, r in zip(ids, recordings)}
+
+
 @click.command("activations")
 @click.argument("file_or_study", type=click.Path())
 @click.option("--trials", "n_trials", default="6", show_default=True, help=_TRIALS_HELP)
 @click.option("--method", type=click.Choice(["paper", "standard"]), default="paper", show_default=True,
               help="The paper's frequency-weighted amplitude, or the SENIAM envelope pipeline.")
 @click.option("--cutoff", "cutoff_hz", type=float, default=None, help="Paper method: a given cut-off (Hz).")
+@click.option("--times", type=click.Path(dir_okay=False), default=None,
+              help="Given trials instead of localisation: CSV with start_s, end_s (and recording for a study).")
+@click.option("--event", default=None, help="Given trials: each event of this name (e.g. Spike2 marker) starts one.")
+@click.option("--event-end", default=None, help="With --event: the event name that ends a trial.")
+@click.option("--duration", type=float, default=None, help="With --event: trial length in seconds.")
 @click.option("--json", "as_json", is_flag=True, help="Write one JSON document to stdout.")
 @click.option("--out", type=click.Path(dir_okay=False), default=None, help="Write the activation table (CSV).")
-def activations_command(file_or_study, n_trials, method, cutoff_hz, as_json, out):
+def activations_command(file_or_study, n_trials, method, cutoff_hz, times, event, event_end, duration, as_json, out):
     """Activations (0-1) per muscle and trial of a recording file or a study folder."""
     from synergysim.emg.activations import compute_activations
 
     if as_json and out:
         raise InputError("--out", "give either --json or --out, not both")
     recordings = _load(file_or_study)
-    result = compute_activations(recordings, method=method, n_trials=parse_trials(n_trials), cutoff_hz=cutoff_hz)
+    given = _given_trials(list(recordings), times, event, event_end, duration)
+    result = compute_activations(recordings, method=method, n_trials=parse_trials(n_trials), cutoff_hz=cutoff_hz,
+                                 trials=given)
     table = result.table
     if out:
         try:

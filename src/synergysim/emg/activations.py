@@ -56,6 +56,35 @@ class ActivationResult:
     notes: list[str] = field(default_factory=list)
     params: dict = field(default_factory=dict)
 
+    def methods_text(self) -> str:
+        """A methods paragraph for the options used (for a report)."""
+        p = self.params
+        localised = "given by the user" if not self.localisations else (
+            "localised as in Feldotto et al. (2022): per-muscle spectrograms summed into one activity "
+            "spectrogram and over frequency into an activity curve, thresholded between its noise floor and "
+            "activity level, and the activity events clustered by K-means "
+            f"(k = {p['n_trials']})")
+        if self.method == "paper":
+            body = (f"The cut-off frequency ({self.cutoff_hz:.0f} Hz) was found by the paper's heuristic on the "
+                    "amplitude spectrum averaged over all trials (a binomial envelope fitted to the amplitude "
+                    "histogram; the first outlier beyond one standard deviation sets the amplitude threshold). "
+                    f"Each muscle's activation in a trial is the frequency-weighted amplitude sum from "
+                    f"{p['low_hz']:g} Hz to the cut-off")
+        else:
+            low, high = p["band_hz"]
+            window = "over the trial" if p["window_s"] is None else f"over {p['window_s']:g} s centred on the trial"
+            body = ("EMG was processed as recommended by SENIAM (Hermens et al. 2000): DC offset removed, "
+                    f"band-pass filtered {low:g}-{high:g} Hz (Butterworth, order {p['order']}, zero lag), full-wave "
+                    f"rectified and low-pass filtered at {p['envelope_hz']:g} Hz (linear envelope); each muscle's "
+                    f"activation in a trial is the RMS of the envelope {window}")
+        if p["scope"] == "trial":
+            norm = "scaled per trial so that its most active muscle is 1"
+        elif p["reference_muscle"]:
+            norm = f"normalised to the {p['reference_muscle']} feature of the {p['scope']}'s strongest trial"
+        else:
+            norm = f"normalised to each muscle's maximum over the {p['scope']}'s trials (or its MVC)"
+        return (f"Trials were {localised}. {body}, {norm}, and clipped to [0, 1].")
+
 
 def recording_id(recording, index: int) -> str:
     """The id of a recording in result tables: its source path, or a label built from its condition."""
@@ -258,7 +287,11 @@ def compute_activations(
     table = pd.DataFrame(rows, columns=[c for c in TABLE_COLUMNS if c not in ("reference", "activation", "method")])
     references = _mvc_references(mvc, method=method, band_hz=band_hz, envelope_hz=envelope_hz, order=order,
                                  window_s=window_s, muscles=muscles)
-    table = normalise_table(table, reference_muscle=reference_muscle, scope=scope, mvc=references)
+    table = normalise_table(table, reference_muscle=reference_muscle, scope=scope, mvc=references, on_missing="nan")
+    unreferenced = table[table["reference"].isna() & table["feature"].notna()]
+    for rid in dict.fromkeys(unreferenced["recording"]):
+        notes.append(f"{rid}: no usable reference ({reference_muscle or 'the muscle'} flat in all the subject's "
+                     "trials?); its activations are NaN")
     table["method"] = method
     table = table[TABLE_COLUMNS]
     quality_table = pd.concat(quality_rows, ignore_index=True)

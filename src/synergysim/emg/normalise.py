@@ -30,7 +30,7 @@ def normalise_features(features: np.ndarray, reference, *, clip: bool = True) ->
 
 
 def normalise_table(table: pd.DataFrame, *, reference_muscle: str | None = "RF", scope: str = "subject",
-                    mvc: dict | None = None, clip: bool = True) -> pd.DataFrame:
+                    mvc: dict | None = None, clip: bool = True, on_missing: str = "raise") -> pd.DataFrame:
     """Add an ``activation`` column (and ``reference``) to a long feature table.
 
     Parameters
@@ -48,8 +48,12 @@ def normalise_table(table: pd.DataFrame, *, reference_muscle: str | None = "RF",
         feature, e.g. from an MVC recording); overrides ``scope``.
     clip : bool, default=True
         Clip the activations to [0, 1].
+    on_missing : {"raise", "nan"}, default="raise"
+        When a subject's reference muscle is unusable everywhere (flat): raise InputError, or
+        give that subject NaN activations (a batch goes on).
     """
     check_option("scope", scope, SCOPES)
+    check_option("on_missing", on_missing, ("raise", "nan"))
     table = table.copy()
     if table.empty:
         table["reference"] = pd.Series(dtype=float)
@@ -61,7 +65,8 @@ def normalise_table(table: pd.DataFrame, *, reference_muscle: str | None = "RF",
             source = mvc.get(row_subject, mvc) if isinstance(mvc.get(row_subject), dict) else mvc
             key = reference_muscle or muscle
             if key not in source:
-                raise InputError("mvc", f"no MVC reference for {key}" + (f" of subject {row_subject}" if row_subject else ""))
+                whose = f" of subject {row_subject}" if row_subject else ""
+                raise InputError("mvc", f"no MVC reference for {key}{whose}")
             return float(source[key])
         table["reference"] = [lookup(s, m) for s, m in zip(subject_key, table["muscle"])]
     elif scope == "trial":
@@ -71,12 +76,14 @@ def normalise_table(table: pd.DataFrame, *, reference_muscle: str | None = "RF",
         if reference_muscle is not None:
             ref_rows = table["muscle"] == reference_muscle
             if not ref_rows.any():
-                raise InputError("reference_muscle", f"{reference_muscle} was not recorded; normalise with reference_muscle=None")
+                raise InputError("reference_muscle",
+                                 f"{reference_muscle} was not recorded; normalise with reference_muscle=None")
             maxima = table.loc[ref_rows].groupby(group[ref_rows])["feature"].max()
             table["reference"] = group.map(maxima).astype(float)
             missing = sorted(set(group) - set(maxima.dropna().index))
-            if missing:
-                raise InputError("reference_muscle", f"{reference_muscle} is unusable (flat or absent) for {', '.join(missing)}")
+            if missing and on_missing == "raise":
+                raise InputError("reference_muscle",
+                                 f"{reference_muscle} is unusable (flat or absent) for {', '.join(missing)}")
         else:
             table["reference"] = table.groupby([group, table["muscle"]])["feature"].transform("max")
     table["activation"] = normalise_features(table["feature"].to_numpy(), table["reference"].to_numpy(), clip=clip)

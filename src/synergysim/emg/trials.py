@@ -204,7 +204,8 @@ def locate_activity(
     activity = float(np.percentile(curve, activity_percentile))
     tiny = np.finfo(float).tiny
     snr_db = 10.0 * np.log10(max(activity, tiny) / max(noise, tiny))
-    threshold = float(np.exp(np.log(max(noise, tiny)) + threshold_fraction * (np.log(max(activity, tiny)) - np.log(max(noise, tiny)))))
+    log_noise, log_activity = np.log(max(noise, tiny)), np.log(max(activity, tiny))
+    threshold = float(np.exp(log_noise + threshold_fraction * (log_activity - log_noise)))
     result = Localisation(freqs, times, power, curve, threshold, noise, activity, float(snr_db),
                           np.zeros(len(times), bool), [], n_trials, notes)
     if not np.isfinite(snr_db) or snr_db < min_snr_db:
@@ -216,7 +217,8 @@ def locate_activity(
     for first, last in _runs(events):
         if last - first + 1 < min_run:
             events[first:last + 1] = False
-            notes.append(f"dropped a {(last - first + 1) * hop_s:.2f} s burst at {times[first]:.2f} s (shorter than {min_event_run_s} s)")
+            notes.append(f"dropped a {(last - first + 1) * hop_s:.2f} s burst at {times[first]:.2f} s "
+                         f"(shorter than {min_event_run_s} s)")
     result.events = events
     event_times = times[events]
     if len(event_times) == 0:
@@ -356,10 +358,12 @@ def trials_from_events(events, *, name: str | None = None, end_name: str | None 
     return trials
 
 
-def trials_from_table(table, *, source=None) -> list[Trial]:
+def trials_from_table(table, *, recording: str | None = None, source=None) -> list[Trial]:
     """Trials from a table of times: a DataFrame, a CSV path, or (start_s, end_s) pairs.
 
-    Columns ``start_s`` and ``end_s`` (seconds), optionally ``centre_s`` (default: the middle).
+    Columns ``start_s`` and ``end_s`` (seconds), optionally ``centre_s`` (default: the middle)
+    and ``recording``: with ``recording`` given (a recording id or path), only the rows whose
+    ``recording`` is that id, its file name, or a trailing part of its path are used.
     """
     import pandas as pd
 
@@ -377,7 +381,16 @@ def trials_from_table(table, *, source=None) -> list[Trial]:
         table = pd.DataFrame([row[:2] for row in rows], columns=["start_s", "end_s"])
     missing = [c for c in ("start_s", "end_s") if c not in table.columns]
     if missing:
-        raise InputError(where, f"trial table lacks column(s) {', '.join(missing)} (have {', '.join(map(str, table.columns))})")
+        have = ", ".join(map(str, table.columns))
+        raise InputError(where, f"trial table lacks column(s) {', '.join(missing)} (have {have})")
+    if recording is not None and "recording" in table.columns:
+        target = Path(str(recording)).as_posix()
+        def same(value) -> bool:
+            value = Path(str(value)).as_posix()
+            return value == target or target.endswith("/" + value.lstrip("/"))
+        table = table[[same(v) for v in table["recording"]]]
+        if table.empty:
+            return []
     trials = []
     for i, row in enumerate(table.sort_values("start_s").itertuples(index=False)):
         start, end = float(row.start_s), float(row.end_s)

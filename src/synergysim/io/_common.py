@@ -116,8 +116,10 @@ def _mapped_value(mapping, index: int, label: str, channel_id):
     if not mapping:
         return False, None
     # a file with its own channel ids (Spike2): a string key is a label or an id, an int an index
-    keys = (label, label.strip(), channel_id, index) if channel_id is not None else (label, label.strip(), index,
-                                                                                      str(index))
+    if channel_id is not None:
+        keys = (label, label.strip(), channel_id, index)
+    else:
+        keys = (label, label.strip(), index, str(index))
     for key in keys:
         if key is not None and key in mapping:
             return True, mapping[key]
@@ -146,9 +148,8 @@ def resolve_channels(labels, *, source, mapping=None, unknown_channels="error", 
     mapping : dict, optional
         ``{channel label, channel id or 0-based index: muscle, aux name, or "-" to drop}``. With
         ``ids``, a string key is a label or an id and an int key an index; without, a digit
-        string is an index too. A muscle
-        alias becomes canonical; a name that is neither a known muscle nor an aux name is taken as a
-        muscle under that name (the user said so).
+        string is an index too. A muscle alias becomes canonical; a name that is neither a known
+        muscle nor an aux name is taken as a muscle under that name (the user said so).
     unknown_channels : {"error", "keep", "ignore"}
         What to do with a channel that is neither a known muscle nor an aux signal nor mapped.
     ids : sequence, optional

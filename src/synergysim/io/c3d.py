@@ -26,6 +26,44 @@ def looks_like(head: bytes) -> bool:
     return len(head) >= 512 and head[1] == 0x50 and head[0] >= 2
 
 
+def check_c3d_size(path) -> None:
+    """InputError if the file is shorter than its header says (ezc3d can hang or read silently less).
+
+    The C3D header (512 bytes, 16-bit words; Motion Lab Systems, "The C3D File Format User Guide")
+    gives the parameter block (byte 1), points per frame (word 2), analog samples per frame
+    (word 3), first/last frame (words 4-5), the scale whose sign says float/integer storage
+    (words 7-8) and the data start block (word 9); the processor type (84 Intel, 85 DEC, 86 MIPS)
+    is byte 4 of the parameter section.
+    """
+    import struct
+
+    size = path.stat().st_size
+    with open(path, "rb") as handle:
+        header = handle.read(512)
+        if len(header) < 512:
+            raise InputError(path, f"the file is truncated: {size} bytes, shorter than a C3D header (512)")
+        parameter_start = (header[0] - 1) * 512
+        handle.seek(parameter_start)
+        parameter_head = handle.read(4)
+    if len(parameter_head) < 4:
+        raise InputError(path, f"the file is truncated: {size} bytes, the parameters start at byte {parameter_start}")
+    endian = ">" if parameter_head[3] == 86 else "<"
+    words = struct.unpack(f"{endian}256h", header)
+    n_points, n_analog, first, last = words[1], words[2], words[3], words[4]
+    if parameter_head[3] == 85:  # DEC (VAX) float: the sign is the top bit of the first 16-bit word
+        stored_as_float = bool(header[13] & 0x80)
+    else:
+        stored_as_float = struct.unpack(f"{endian}f", header[12:16])[0] < 0
+    data_start = (words[8] - 1) * 512
+    n_frames = (last & 0xFFFF) - (first & 0xFFFF) + 1
+    if n_frames <= 0 or last == -1 or words[8] <= 0:
+        return  # long files keep the frame count elsewhere: leave it to ezc3d
+    bytes_per_value = 4 if stored_as_float else 2
+    expected = data_start + n_frames * (4 * n_points + n_analog) * bytes_per_value
+    if size < parameter_start + 512 or size < expected:
+        raise InputError(path, f"the file is truncated: {size} bytes, its header describes {expected}")
+
+
 def _value(parameters, group, name, default=None):
     try:
         return parameters[group][name]["value"]
@@ -54,6 +92,7 @@ def read_c3d(path, *, mapping=None, unit=None, unknown_channels="error", require
     import ezc3d
 
     path = check_file(path)
+    check_c3d_size(path)
     try:
         c3d = ezc3d.c3d(str(path))
     except Exception as error:  # ezc3d raises RuntimeError/IOError on broken files

@@ -25,6 +25,40 @@ def looks_like(head: bytes) -> bool:
     return head[:8] == b"0       " or head[:8] == b"\xffBIOSEMI"
 
 
+def check_edf_size(path) -> None:
+    """InputError unless the file size matches its header (pyedflib prints to stdout otherwise).
+
+    EDF header (Kemp et al. 1992): header bytes at 184-192, number of data records at 236-244,
+    number of signals at 252-256, then per signal 216 bytes of text before the 8-byte samples per
+    record; 2 bytes per sample (EDF) or 3 (BDF).
+    """
+    size = path.stat().st_size
+    with open(path, "rb") as handle:
+        fixed = handle.read(256)
+        try:
+            header_bytes = int(fixed[184:192].decode("ascii").strip())
+            n_records = int(fixed[236:244].decode("ascii").strip())
+            n_signals = int(fixed[252:256].decode("ascii").strip())
+        except (ValueError, UnicodeDecodeError):
+            raise InputError(path, "not an EDF/BDF file (its header fields are not numbers)") from None
+        handle.seek(256 + n_signals * 216)
+        raw = handle.read(8 * n_signals)
+    if len(fixed) < 256 or len(raw) < 8 * n_signals:
+        raise InputError(path, f"the file is truncated: {size} bytes, within its header")
+    try:
+        samples = sum(int(raw[8 * i: 8 * i + 8].decode("ascii").strip()) for i in range(n_signals))
+    except (ValueError, UnicodeDecodeError):
+        raise InputError(path, "not an EDF/BDF file (samples per record are not numbers)") from None
+    if n_records < 0:
+        return  # "-1": still being recorded; leave it to pyedflib
+    width = 3 if fixed[:8] == b"\xffBIOSEMI" else 2
+    expected = header_bytes + n_records * samples * width
+    if size < expected:
+        raise InputError(path, f"the file is truncated: {size} bytes, its header describes {expected}")
+    if size > expected:
+        raise InputError(path, f"the file has {size} bytes, its header describes {expected}: corrupt")
+
+
 def read_edf(path, *, mapping=None, unit=None, unknown_channels="error", required_muscles=None,
              torque_nm_per_unit=None, force_n_per_unit=None, knee_angle_convention="flexion"):
     """Read an EDF(+)/BDF(+) file.
@@ -46,6 +80,7 @@ def read_edf(path, *, mapping=None, unit=None, unknown_channels="error", require
     import pyedflib
 
     path = check_file(path)
+    check_edf_size(path)
     try:
         reader = pyedflib.EdfReader(str(path))
     except Exception as error:  # OSError "... file is damaged / not EDF compliant" etc.

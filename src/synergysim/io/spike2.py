@@ -73,8 +73,8 @@ def read_spike2(path, *, mapping=None, unit=None, unknown_channels="error", requ
     ----------
     mapping : dict, optional
         ``{channel title, neo channel id (a string, e.g. "0"), or 0-based index (an int) among the
-        waveform channels in file order: muscle or
-        "knee_angle"/"torque"/"force" or "-" (drop)}``, e.g. ``{"prox_EMG": "VL", "dist_EMG": "RF"}``.
+        waveform channels in file order: muscle, "knee_angle"/"torque"/"force", or "-" (drop)}``,
+        e.g. ``{"prox_EMG": "VL", "dist_EMG": "RF"}``.
     unit : str, optional
         EMG unit overriding the file's.
     torque_nm_per_unit, force_n_per_unit : float, optional

@@ -6,9 +6,12 @@ Two layouts (Feldotto et al. 2022 data; the lab's folder convention)::
     <root>/<Position>/<Participant>/<Internal Knee Angle>/<file>.csv    e.g. Supine/p1/60deg/p1_60deg.csv
 
 Participants are ``p1``, ``p2``, ...; angle folders ``60deg``, ``60``, ``60 deg``; file names carry
-``_<angle>deg``. When the root is itself a position folder (``<root>/60deg/p1/...``) the position
-is the root's name. Files that cannot be read, or whose path does not say the participant and the
-angle, go to ``Study.failures`` as ``(path, reason)``.
+``_<angle>deg``. The "internal knee angle" of the folders is knee flexion, 0 = straight leg, 90 = foot
+perpendicular (Feldotto et al. 2022, Sec. 2.1: "0 deg (foot extended, so straight at the knee) ...
+90 deg"), the project's convention, so it is taken as it is. When the root is itself a position
+folder (``<root>/60deg/p1/...``) the position is the root's name. Files that cannot be read, or
+whose path does not say the participant and the angle, go to ``Study.failures`` as
+``(path, reason)``.
 """
 
 from __future__ import annotations

@@ -9,19 +9,26 @@ patterns (Figs. 10-11).
 from __future__ import annotations
 
 import io
+import logging
 
 import numpy as np
 
 from synergysim.recording import CANONICAL_MUSCLES
 
 
+class _Figures:
+    """Figures made without pyplot (no global registry, no GUI backend): freed when unreferenced."""
+
+    @staticmethod
+    def subplots(*args, figsize, layout="constrained", **kwargs):
+        from matplotlib.figure import Figure
+
+        figure = Figure(figsize=figsize, layout=layout)
+        return figure, figure.subplots(*args, **kwargs)
+
+
 def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+    return _Figures
 
 
 def figure_png(figure, *, dpi: int = 80) -> bytes:
@@ -53,17 +60,17 @@ def activations_figure(activations):
         axis.set_title(muscle)
         axis.set_ylim(0, 1.05)
         axis.grid(alpha=0.3)
-    for axis in axes.flat[len(muscles):]:
-        axis.set_visible(False)
+    spare = list(axes.flat[len(muscles):])
+    for axis in spare:
+        axis.set_axis_off()
     for axis in axes[-1]:
         axis.set_xlabel("knee flexion (deg)")
     for axis in axes[:, 0]:
         axis.set_ylabel("activation")
     handles, labels = axes.flat[0].get_legend_handles_labels()
     if handles:
-        figure.legend(handles, labels, loc="upper right", title="subject", fontsize=7)
+        (spare[0] if spare else axes.flat[0]).legend(handles, labels, loc="center", title="subject", fontsize=7)
     figure.suptitle("Activations per muscle, angle and subject (mean ± sd over trials)")
-    figure.tight_layout()
     return figure
 
 
@@ -90,7 +97,6 @@ def correlations_figure(correlations):
     axis.set_ylabel("Pearson r with knee angle")
     axis.set_title("Muscle-angle correlations")
     axis.grid(axis="y", alpha=0.3)
-    figure.tight_layout()
     return figure
 
 
@@ -122,7 +128,6 @@ def torques_figure(torques, submaximal=None):
         axis.grid(axis="y", alpha=0.3)
     axes[0][0].set_ylabel("knee extension torque (N·m)")
     figure.suptitle(f"Knee torque per trial ({method}); red = flagged sub-maximal")
-    figure.tight_layout()
     return figure
 
 
@@ -159,7 +164,6 @@ def natural_vs_evolved_figure(evolved, comparison, *, max_panels: int = 4):
     axes[0][0].set_ylabel("activation")
     axes[0][0].legend(fontsize=7)
     figure.suptitle("Natural vs evolved activation patterns (same knee torque)")
-    figure.tight_layout()
     return figure
 
 
@@ -180,7 +184,6 @@ def similarity_figure(comparison):
     if len(comparison):
         axes[0].legend(fontsize=7, title="subject")
     figure.suptitle("Similarity of natural and evolved patterns per trial")
-    figure.tight_layout()
     return figure
 
 
@@ -210,7 +213,6 @@ def synergies_figure(synergies, synergy_vaf=None, *, vaf_threshold: float | None
     axis.set_ylim(0, 1.02)
     axis.set_title("VAF")
     figure.suptitle("Muscle synergies (NMF of the activation table, trials x muscles)")
-    figure.tight_layout()
     return figure
 
 
@@ -229,7 +231,6 @@ def spectrum_figure(spectrum, cutoff_hz):
     axis.set_xlabel("frequency (Hz)")
     axis.set_ylabel("mean |FFT| (V)")
     axis.set_title("Spectrum averaged over all trials of the study")
-    figure.tight_layout()
     return figure
 
 
@@ -251,7 +252,8 @@ def study_figures(tables: dict, extras: dict, *, config: dict) -> dict:
     for name, build in builders.items():
         try:
             figure = build()
-        except Exception:  # a figure that cannot be drawn leaves its section without it
+        except Exception as error:  # a figure that cannot be drawn leaves its section without it
+            logging.getLogger("synergysim.study").warning("figure %s not drawn: %s: %s", name, type(error).__name__, error)
             figure = None
         if figure is not None:
             figures[name] = figure
@@ -259,15 +261,15 @@ def study_figures(tables: dict, extras: dict, *, config: dict) -> dict:
 
 
 def _spectrum(extras):
+    """The paper's Fig. 6 from the cut-off heuristic's result (the standard method has none)."""
+    if extras.get("cutoff") is not None:
+        from synergysim.emg.figures import plot_spectrum_cutoff
+
+        return plot_spectrum_cutoff(extras["cutoff"])
     spectrum, cutoff = extras.get("spectrum"), extras.get("cutoff_hz")
     if spectrum is None and cutoff is None:
         return None
-    try:
-        from synergysim.emg import figures as emg_figures
-
-        return emg_figures.spectrum_figure(spectrum, cutoff_hz=cutoff)
-    except (ImportError, AttributeError, TypeError):
-        return spectrum_figure(spectrum, cutoff)
+    return spectrum_figure(spectrum, cutoff)
 
 
 def leg_figure(tables, config):
@@ -281,16 +283,17 @@ def leg_figure(tables, config):
     activations = {str(m): float(np.clip(a, 0, 1)) for m, a in zip(part["muscle"], part["activation"])}
     import json
 
-    from synergysim.model import figures as model_figures
+    from synergysim.model.picture import leg_picture
     from synergysim.study.stages import _knee_model
 
     model = _knee_model(json.dumps(config["model"], sort_keys=True))
     counter = row.get("counter_torque_nm")
     if counter is None or not np.isfinite(counter):
+        # at equilibrium the counter torque balances muscles and gravity (extension positive)
         counter = float(row["muscle_torque_nm"]) + float(row["gravity_moment_nm"])
-    figure = model_figures.leg_figure(model, float(row["knee_angle_deg"]), activations, counter_torque_nm=counter)
-    figure.suptitle(f"{row['subject']} {row['knee_angle_deg']:g}° trial {int(row['trial'])}: {row['muscle_torque_nm']:.0f} N·m")
-    return figure
+    return leg_picture(model, float(row["knee_angle_deg"]), activations, counter_torque_nm=counter,
+                       title=f"subject {row['subject']}, {row['knee_angle_deg']:g}° trial {int(row['trial'])}: "
+                             f"muscle torque {row['muscle_torque_nm']:.0f} N·m (the strongest trial)")
 
 
 def trial_localisation_figure(recording, localisation, *, max_points: int = 4000):
@@ -300,7 +303,7 @@ def trial_localisation_figure(recording, localisation, *, max_points: int = 4000
     ``localisation`` is a :class:`synergysim.emg.trials.Localisation`; EMG in volts is drawn in mV.
     """
     plt = _pyplot()
-    figure, axes = plt.subplots(3, 1, figsize=(8, 5.4), sharex=True)
+    figure, axes = plt.subplots(3, 1, figsize=(8, 5.4), sharex=True, layout=None)
     times, freqs = np.asarray(localisation.times_s), np.asarray(localisation.frequencies_hz)
     power = np.asarray(localisation.spectrogram)
     axes[0].imshow(10 * np.log10(power + np.finfo(float).tiny), origin="lower", aspect="auto", cmap="viridis",

@@ -105,6 +105,8 @@ def write_report(out) -> Path:
         ("wall time (s)", provenance.get("wall_time_s", "")),
     ]
     body.append(f'<h2 id="glance">The study at a glance</h2><p>{status}</p>{_kv(glance)}')
+    if extras.get("notes"):
+        body.append("<p>Notes:</p><ul>" + "".join(f"<li>{html.escape(n)}</li>" for n in extras["notes"]) + "</ul>")
     if not recordings.empty:
         body.append("<details><summary>Recordings</summary>" + _table(recordings.drop(columns=["sha256"], errors="ignore"), max_rows=500) + "</details>")
 

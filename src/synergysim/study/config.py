@@ -59,6 +59,8 @@ CHOICES: dict[tuple[str, str], tuple] = {
     ("torque", "method"): ("static", "counter-torque", "both"),
     ("torque", "counter_torque_search"): ("bisection", "ramp"),
     ("evolve", "evaluator"): ("static", "dynamic"),
+    ("evolve", "solver"): ("ga", "cmaes", "static-opt", "space"),
+    ("correlations", "method"): ("pearson", "spearman"),
 }
 
 #: Stage functions whose keyword parameters (and defaults) join a section:

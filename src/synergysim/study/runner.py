@@ -427,16 +427,19 @@ def _pipeline(root, relative, hashes, config, *, executor, cache, progress, coun
     # 4. study-level analyses (cheap; from the tables above)
     progress.log("study-level analyses: correlations, synergies, sub-maximal trials")
     analyses = stages.study_analyses(tables, config)
-    for name, reason in analyses.pop("failures", {}).items():
-        failures.append({"file": "(study)", "stage": name, "reason": reason})
+    notes = [f"{name} not computed: {reason}" for name, reason in analyses.pop("failures", {}).items()]
+    for note in notes:
+        progress.warn(note)
     tables.update(analyses)
     tables["failures"] = _sort(_frame(failures, FAILURE_COLUMNS), ["file", "stage"])
     extras = {
         "cutoff_hz": activations.get("cutoff_hz"),
         "spectrum": activations.get("spectrum"),
+        "cutoff": activations.get("cutoff"),
         "quality": activations.get("quality"),
         "localisation_png": {rel: v.get("localisation_png") for rel, v in good.items()},
         "study": str(root),
+        "notes": notes,
         "unit_seconds": {"recording": {rel: v.get("seconds") for rel, v in good.items()}},
     }
     return tables, extras
@@ -458,7 +461,7 @@ def _write_outputs(out: Path, result: StudyResult) -> Path:
     for rel, png in result.extras.get("localisation_png", {}).items():
         if png:
             atomic_write_bytes(figures_dir / "localisation" / (rel.replace("/", "__") + ".png"), png)
-    extras = {k: v for k, v in result.extras.items() if k in ("cutoff_hz", "study")}
+    extras = {k: v for k, v in result.extras.items() if k in ("cutoff_hz", "study", "notes")}
     atomic_write_json(out / "extras.json", extras)
     atomic_write_text(out / "config.toml", to_toml(result.config))
     atomic_write_json(out / "provenance.json", result.provenance)

@@ -150,18 +150,12 @@ def recording_unit(path: str, root: str, config: dict) -> dict:
 
 
 def _figure_png(figure, *, dpi: int) -> bytes:
-    import matplotlib.pyplot as plt
-
     buffer = io.BytesIO()
     figure.savefig(buffer, format="png", dpi=dpi)
-    plt.close(figure)
     return buffer.getvalue()
 
 
 def _localisation_png(recording, localisation, *, dpi: int) -> bytes | None:
-    import matplotlib
-
-    matplotlib.use("Agg")
     from synergysim.report.figures import trial_localisation_figure
 
     figure = trial_localisation_figure(recording, localisation)
@@ -206,6 +200,7 @@ def study_activations(files: dict[str, str], trials: dict[str, list[dict]], root
         "table": table,
         "cutoff_hz": getattr(result, "cutoff_hz", None),
         "spectrum": spectrum,
+        "cutoff": cutoff,
         "quality": getattr(result, "quality", None),
         "failures": failures,
     }

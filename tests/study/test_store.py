@@ -1,0 +1,69 @@
+"""The results store: atomic writes, Parquet + CSV tables, the unit cache."""
+
+from __future__ import annotations
+
+import os
+
+import pandas as pd
+import pytest
+
+from synergysim.study import store
+
+
+def test_atomic_write_replaces_and_leaves_no_temporary_file(tmp_path):
+    target = tmp_path / "a" / "table.bin"
+    store.atomic_write_bytes(target, b"first")
+    store.atomic_write_bytes(target, b"second")
+    assert target.read_bytes() == b"second"
+    assert sorted(p.name for p in target.parent.iterdir()) == ["table.bin"]
+    assert target.stat().st_mode & 0o777 == 0o666 & ~_umask()
+
+
+def _umask():
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def test_a_write_that_fails_keeps_the_old_file(tmp_path, monkeypatch):
+    target = tmp_path / "results.json"
+    store.atomic_write_text(target, "old")
+
+    def broken_replace(source, destination):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(store.os, "replace", broken_replace)
+    with pytest.raises(OSError, match="disk full"):
+        store.atomic_write_text(target, "new")
+    assert target.read_text() == "old"
+    assert [p.name for p in tmp_path.iterdir()] == ["results.json"]
+
+
+def test_tables_as_parquet_with_csv_copies_of_the_small_ones(tmp_path):
+    small = pd.DataFrame({"recording": ["a", "b"], "trial": [1, 2], "activation": [0.5, 0.25]})
+    store.write_table(tmp_path, "small", small)
+    store.write_table(tmp_path, "large", pd.DataFrame({"x": range(100)}), csv_max_rows=10)
+    pd.testing.assert_frame_equal(store.read_table(tmp_path, "small"), small)
+    pd.testing.assert_frame_equal(pd.read_csv(tmp_path / "small.csv"), small)
+    assert (tmp_path / "large.parquet").exists() and not (tmp_path / "large.csv").exists()
+
+
+def test_unit_cache(tmp_path):
+    cache = store.UnitCache(tmp_path / "cache")
+    assert cache.get("trial", "k1") is store.UnitCache.MISSING
+    cache.put("trial", "k1", {"torque": 101.5})
+    assert cache.get("trial", "k1") == {"torque": 101.5}
+    assert cache.keys("trial") == {"k1"}
+    (tmp_path / "cache" / "trial" / "k2.pkl").write_bytes(b"half a pick")  # damaged: redo, not crash
+    assert cache.get("trial", "k2") is store.UnitCache.MISSING
+    assert cache.stats() == {"trial": {"cached": 1, "computed": 2}}
+    cache.clear()
+    assert cache.get("trial", "k1") is store.UnitCache.MISSING
+
+
+def test_file_hash(tmp_path):
+    import hashlib
+
+    path = tmp_path / "f.csv"
+    path.write_bytes(b"x" * 3_000_000)
+    assert store.file_sha256(path) == hashlib.sha256(b"x" * 3_000_000).hexdigest()
