@@ -37,3 +37,33 @@ def spike2_dir() -> Path:
 @pytest.fixture
 def gait2392_path() -> Path:
     return require_shared("models", "gait2392_thelen2003muscle.osim")
+
+
+@pytest.fixture(scope="session")
+def gait2392_osim() -> Path:
+    """Path of gait2392 in ../shared (skips when absent); session-scoped for the model tests."""
+    return require_shared("models", "gait2392_thelen2003muscle.osim")
+
+
+@pytest.fixture(scope="session")
+def knee_model():
+    """synergysim's own knee model, built once per test session."""
+    from synergysim.model import build_knee_model
+
+    return build_knee_model()
+
+
+@pytest.fixture(scope="session")
+def gait2392_model(gait2392_osim):
+    """gait2392 loaded as a user model, once per test session."""
+    from synergysim.model import load_model
+
+    return load_model(gait2392_osim)
+
+
+@pytest.fixture(scope="session")
+def surface(knee_model):
+    """The fast torque evaluator of the knee model."""
+    from synergysim.protocol import TorqueSurface
+
+    return TorqueSurface(knee_model)

@@ -45,7 +45,8 @@ OWN_DEFAULTS: dict[str, dict] = {
     "model": {"path": "", "hip_flexion_deg": 0.0, "ankle_deg": 0.0},
     # knee torque per trial: "static" (isometric, equilibrateMuscles) or "counter-torque"
     # (the paper's protocol) or "both"
-    "torque": {"method": "static", "counter_torque_search": "bisection"},
+    # (the counter-torque protocol's own options join from its signature: search, window_s, ...)
+    "torque": {"method": "static"},
     # evolved patterns per trial (the paper's GA: 20 generations; population 50, issue 5)
     "evolve": {"solver": "ga", "evaluator": "static", "generations": 20, "population": 50, "seed": 1, "runs": 1},
     # the HTML report: how many recordings get a trial-localisation figure inline (the rest are
@@ -57,7 +58,7 @@ OWN_DEFAULTS: dict[str, dict] = {
 CHOICES: dict[tuple[str, str], tuple] = {
     ("activations", "method"): ("paper", "standard"),
     ("torque", "method"): ("static", "counter-torque", "both"),
-    ("torque", "counter_torque_search"): ("bisection", "ramp"),
+    ("torque", "search"): ("bisection", "ramp"),
     ("evolve", "evaluator"): ("static", "dynamic"),
     ("evolve", "solver"): ("ga", "cmaes", "static-opt", "space"),
     ("correlations", "method"): ("pearson", "spearman"),
@@ -75,6 +76,7 @@ STAGE_FUNCTIONS: dict[str, list[tuple[str, str, frozenset]]] = {
     "synergies": [("synergysim.synergies", "extract_synergies", frozenset({"X", "x", "data", "matrix"}))],
     "submaximal": [("synergysim.emg.analysis", "flag_submaximal", frozenset({"table", "table_or_torques", "torques", "value"}))],
     "model": [("synergysim.model", "build_knee_model", frozenset())],
+    "torque": [("synergysim.protocol", "counter_torque_protocol", frozenset({"model", "angle_deg", "activations"}))],
     "evolve": [("synergysim.evolve", "evolve_activations",
                 frozenset({"torque_function", "angle_deg", "target_torque_nm", "natural_activations", "release"}))],
 }

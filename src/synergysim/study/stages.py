@@ -278,7 +278,7 @@ def trial_unit(trial: dict, config: dict) -> dict:
             else:
                 from synergysim.protocol import counter_torque_protocol
 
-                result = counter_torque_protocol(model, angle, natural_dict, search=config["torque"]["counter_torque_search"])
+                result = counter_torque_protocol(model, angle, natural_dict, **_options(config["torque"], "method"))
                 torque_rows.append({**keys, "method": "counter-torque", "muscle_torque_nm": float(result.muscle_torque_nm),
                                     "gravity_moment_nm": float(result.gravity_moment_nm),
                                     "counter_torque_nm": float(result.counter_torque_nm)})
