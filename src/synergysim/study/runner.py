@@ -182,7 +182,7 @@ class _DaskExecutor:
         self._cluster = None
         if scheduler is not None:
             try:
-                self.client = Client(scheduler, timeout="20s")
+                self.client = Client(scheduler, timeout="10s")
             except (OSError, TimeoutError, ValueError) as error:
                 raise InputError("--scheduler", f"cannot connect to the Dask scheduler at {scheduler}: {error}") from None
             self.description = {"mode": "dask-scheduler", "scheduler": str(scheduler),
@@ -200,7 +200,11 @@ class _DaskExecutor:
         for unit_id, args in calls:
             futures[self.client.submit(function, *args, pure=False)] = unit_id
         for future in as_completed(futures):
-            yield futures[future], future.result()
+            try:
+                value = future.result()
+            except Exception as error:  # a worker lost (killed, out of memory): the unit failed, the run goes on
+                value = {"failure": {"stage": "worker", "reason": f"{type(error).__name__}: {error}"}}
+            yield futures[future], value
 
     def close(self):
         self.client.close()
@@ -327,14 +331,13 @@ def run_study(path, config=None, *, out=None, workers=None, scheduler=None, resu
         if executor is not None:
             executor.close()
         progress.close()
-    finished = utc_now()
-    provenance = build_provenance(study=root, config=config, input_hashes=hashes, started=started,
-                                  finished=finished, execution=executor.description, cache=counts)
-    provenance["wall_time_s"] = round(time.perf_counter() - started_clock, 3)
-    exit_code = EXIT_SOME_FAILED if len(tables["failures"]) else EXIT_OK
     from synergysim.report.figures import study_figures
 
     figures = study_figures(tables, extras, config=config)
+    provenance = build_provenance(study=root, config=config, input_hashes=hashes, started=started,
+                                  finished=utc_now(), execution=executor.description, cache=counts)
+    provenance["wall_time_s"] = round(time.perf_counter() - started_clock, 3)
+    exit_code = EXIT_SOME_FAILED if len(tables["failures"]) else EXIT_OK
     result = StudyResult(tables=tables, figures=figures, provenance=provenance, config=config, out=out,
                          exit_code=exit_code, extras=extras)
     if out is not None:
