@@ -5,7 +5,9 @@ Feldotto et al. (2022), Sec. "Comparison of EMG derived and GA generated Muscle 
 position with the evaluation of new individual, the entire process may take up to tens of
 minutes". The baseline taken here is 10 minutes = 600 s.
 
-Run:  python benchmarks/bench_evolve.py [--repeats 5] [--json]
+Run:  python benchmarks/bench_evolve.py [--repeats 5] [--json] [--out PATH]
+
+The raw results are saved as JSON (default ``bench_evolve.json`` next to this script).
 
 The script pins itself to one core (``os.sched_setaffinity``) and sets BLAS threads to 1 before
 numpy loads. It builds the OpenSim knee and its fast evaluator once (timed separately), then
@@ -23,19 +25,24 @@ for _name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import argparse  # noqa: E402
 import json  # noqa: E402
+import platform  # noqa: E402
 import statistics  # noqa: E402
 import time  # noqa: E402
+
+from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
 PAPER_BASELINE_S = 600.0  # "up to tens of minutes", taken as 10 min
 NATURAL = np.array([0.8, 1.0, 0.7, 0.1, 0.15, 0.1, 0.05])  # RF VL VM ST BF MG TA
+DEFAULT_OUT = Path(__file__).with_suffix(".json")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--json", action="store_true")
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help="Where to save the raw results (JSON).")
     args = parser.parse_args()
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
@@ -50,12 +57,13 @@ def main() -> None:
 
     rows = []
     for angle in (20.0, 60.0):
-        times, errors = [], []
+        times, errors, fitnesses = [], [], []
         for seed in range(1, args.repeats + 1):
             start = time.perf_counter()
             result = evolve_activations(knee, angle_deg=angle, natural_activations=NATURAL, solver="ga", evaluator="static", generations=20, population=50, seed=seed)
             times.append(time.perf_counter() - start)
             errors.append(result.torque_error)
+            fitnesses.append(result.fitness)
         median = statistics.median(times)
         rows.append(
             {
@@ -66,6 +74,9 @@ def main() -> None:
                 "evaluations": result.n_evaluations,
                 "evaluations_per_s": result.n_evaluations / median,
                 "max_torque_error": max(errors),
+                "min_fitness": min(fitnesses),
+                "equilibrium_stable": bool(result.info["equilibrium_stable"]),
+                "times_s": times,
                 "ratio_to_paper": median / PAPER_BASELINE_S,
                 "speed_up_vs_paper": PAPER_BASELINE_S / median,
             }
@@ -84,7 +95,13 @@ def main() -> None:
         "dynamic_s_per_simulation": per_simulation,
         "dynamic_ga_extrapolated_s": per_simulation * 1000,
         "paper_baseline_s": PAPER_BASELINE_S,
+        "dynamic_ga_ratio_to_paper": per_simulation * 1000 / PAPER_BASELINE_S,
     }
+    import opensim
+
+    document["machine"] = {"python": platform.python_version(), "opensim": opensim.GetVersion(), "cpus": os.cpu_count(),
+                           "repeats": args.repeats, "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+    args.out.write_text(json.dumps(document, indent=2) + "\n")
     if args.json:
         print(json.dumps(document, indent=2))
         return

@@ -164,6 +164,29 @@ def test_envelope_rises_inside_the_true_trials_and_is_low_outside():
                 assert 0.3 <= trial["plateau_start_s"] - trial["onset_s"] <= 0.5
 
 
+def test_rests_hold_the_noise_floor_offset_and_mains_interference_the_truth_gives():
+    recording, truth = simulate_recording(subject="p3", knee_angle_deg=60, n_trials=2, seed=11, rest_s=4.0,
+                                          artefact_probability=0.0)
+    times = recording.times()
+    first, second = truth["trials"]
+    rest = (times > first["offset_s"] + 0.3) & (times < second["onset_s"] - 0.3)
+    assert rest.sum() > 2 * recording.rate_hz
+    t = times[rest]
+    # least squares: offset + 50 Hz + its third harmonic (sine and cosine)
+    design = np.column_stack([np.ones_like(t)] + [f(2 * np.pi * h * 50.0 * t) for h in (1, 3) for f in (np.sin, np.cos)])
+    for muscle in CANONICAL_MUSCLES:
+        channel = truth["channels"][muscle]
+        rest_emg = recording.channel(muscle)[rest]
+        coefficients, *_ = np.linalg.lstsq(design, rest_emg, rcond=None)
+        assert coefficients[0] == pytest.approx(channel["dc_offset_v"], abs=0.3e-6)
+        mains = np.hypot(coefficients[1], coefficients[2])
+        assert mains == pytest.approx(channel["line_amplitude_v"], abs=0.3e-6)
+        assert 1e-6 <= channel["line_amplitude_v"] <= 8e-6  # mains pick-up of a few uV
+        residual = rest_emg - design @ coefficients
+        assert residual.std() == pytest.approx(channel["noise_rms_v"], rel=0.15)
+        assert 1.5e-6 <= channel["noise_rms_v"] <= 4e-6  # electrode and amplifier noise floor
+
+
 def test_movement_artefact_is_a_low_frequency_transient_where_the_truth_says():
     options = {"subject": "p1", "knee_angle_deg": 20, "n_trials": 2, "seed": 4, "rest_s": 2.0}
     with_artefact, truth = simulate_recording(**options, artefact_probability=1.0)

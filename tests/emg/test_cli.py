@@ -6,6 +6,7 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -123,3 +124,95 @@ def test_activations_with_given_trial_times(study_dir, tmp_path, run):
     assert sorted({r["start_s"] for r in rows}) == [t["start_s"] for t in rec["trials"][:2]]
     done = run("activations", out / rec["file"], "--times", times, "--event", "x")
     assert done.returncode == 2 and "--times" in done.stderr
+
+
+def _one_line_error(done, *names):
+    assert done.returncode == 2 and done.stdout == ""
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in done.stderr, done.stderr
+    for name in names:
+        assert name in lines[0]
+
+
+@pytest.mark.parametrize("args, names", [
+    (["activations", "{file}", "--method", "foo", "--json"], ["--method", "foo"]),
+    (["synergies", "{dir}", "--method", "foo"], ["--method"]),
+    (["trials", "{dir}"], ["is a directory"]),
+    (["trials", "{file}", "--trials", "0"], ["--trials", "at least 1"]),
+    (["activations", "{file}", "--trials", "-3", "--json"], ["--trials", "-3"]),
+    (["synergies", "{dir}", "--trials", "abc"], ["--trials", "abc"]),
+    (["activations", "{file}", "--cutoff", "5"], ["--cutoff"]),
+    (["trials", "{file}", "--no-such-option"], ["--no-such-option"]),
+])
+def test_bad_options_are_one_line_and_exit_code_2(study_dir, args, names, run):
+    out, truth = study_dir
+    args = [a.format(file=out / truth["recordings"][0]["file"], dir=out) for a in args]
+    _one_line_error(run(*args), *names)
+
+
+@pytest.mark.parametrize("command", ["trials", "activations", "synergies"])
+@pytest.mark.parametrize("content, words", [
+    (None, "holds no recording files"),  # a folder without recordings
+    (bytes(range(256)) * 8, "binary file of unknown format"),  # garbage with a .csv name
+    (b"hello\nworld 1 2\n3 4\n", "non-numeric value"),  # a .txt that is not UCI
+    (b'"Times","RF","VL"\n', "header but no data rows"),
+])
+def test_unreadable_input_is_one_line_naming_the_file(tmp_path, run, command, content, words):
+    if content is None:
+        path = tmp_path / "empty_study"
+        path.mkdir()
+        if command == "trials":
+            words = "is a directory"  # trials takes one file
+    else:
+        path = tmp_path / ("notes.txt" if content.startswith(b"hello") else "p1_0deg.csv")
+        path.write_bytes(content)
+    _one_line_error(run(command, path, "--json"), str(path), words)
+
+
+def test_spike2_trials_and_activations_with_a_channel_map(spike2_dir, run):
+    """The Spike2 sessions hold two isometric contractions, each seen as an excursion of the
+    dynamometer torque (200 Hz); the trials found from the EMG are where the torque moves."""
+    from scipy.ndimage import median_filter
+
+    from synergysim.io import read
+
+    path = spike2_dir / "biomech0deg.smr"
+    mapping = "prox_EMG=VL,dist_EMG=RF"
+    done = run("trials", path, "--map", mapping, "--trials", "auto", "--json")
+    assert done.returncode == 0, done.stderr
+    trials = json.loads(done.stdout)["trials"]
+    torque = read(path, mapping={"prox_EMG": "VL", "dist_EMG": "RF"}).aux["torque"]
+    excursion = np.abs(torque.data - median_filter(torque.data, size=int(5 * torque.rate_hz), mode="nearest"))
+    times = torque.times()
+    assert len(trials) == 2
+    near_a_trial = np.zeros(len(times), bool)
+    for trial in trials:
+        inside = (times >= trial["start_s"]) & (times <= trial["end_s"])
+        assert excursion[inside].max() > 0.5  # the contraction moves the torque
+        near_a_trial |= (times >= trial["start_s"] - 1) & (times <= trial["end_s"] + 1)
+    assert excursion[~near_a_trial].max() < 0.2  # and nothing else does
+
+    done = run("activations", path, "--map", mapping, "--trials", "auto", "--json")
+    assert done.returncode == 0, done.stderr
+    document = json.loads(done.stdout)
+    rows = document["activations"]
+    assert {r["muscle"] for r in rows} == {"VL", "RF"} and len(rows) == 4
+    assert max(r["activation"] for r in rows if r["muscle"] == "RF") == pytest.approx(1.0)  # the RF reference
+    assert 20 < document["cutoff_hz"] < 450
+
+    _one_line_error(run("trials", path), str(path), "prox_EMG", "--map")  # without the map: what to do
+
+
+def test_a_study_file_that_cannot_be_read_is_reported_not_dropped_silently(tmp_path, run):
+    out = tmp_path / "study"
+    truth = write_study(out, subjects=1, angles=(0,), trials=3, seed=4)
+    broken = out / "Supine" / "90deg" / "p1" / "p1_90deg.csv"
+    broken.parent.mkdir(parents=True)
+    broken.write_text('"Times","RF"\n')
+    done = run("activations", out, "--trials", "3", "--json")
+    assert done.returncode == 0, done.stderr
+    document = json.loads(done.stdout)
+    assert {r["recording"] for r in document["activations"]} == {str(out / truth["recordings"][0]["file"])}
+    assert any(str(broken) in note and "header but no data rows" in note for note in document["notes"])
+    text = run("activations", out, "--trials", "3")
+    assert text.returncode == 0 and f"note: {broken}: not read" in text.stdout

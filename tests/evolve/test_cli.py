@@ -57,6 +57,7 @@ def test_bad_options_exit_2_naming_the_option(args, option):
     done = _run(*args)
     assert done.returncode == 2
     assert option in done.stderr and "Traceback" not in done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1 and done.stdout == ""
 
 
 def test_space_solver_with_natural_pattern_and_figure(tmp_path):
@@ -79,14 +80,15 @@ def test_runs_give_the_distribution_over_seeds():
     assert len(document["comparison_runs"]["cosine"]) == 3
 
 
-def test_opensim_knee_from_the_command_line(opensim_available):
+def test_opensim_knee_from_the_command_line(opensim_available, tmp_path):
     natural = "RF=0.8,VL=1,VM=0.7,ST=0.1,BF=0.15,MG=0.1,TA=0.05"
     done = subprocess.run(
         [sys.executable, "-m", "synergysim", "evolve", "--angle", "20", "--activations", natural, "--generations", "10", "--population", "30", "--json"],
-        capture_output=True, text=True,
+        capture_output=True, text=True, cwd=tmp_path,
     )
     assert done.returncode == 0, done.stderr
     document = json.loads(done.stdout)  # stdout is exactly one JSON document: OpenSim kept quiet
+    assert done.stderr == "" and list(tmp_path.iterdir()) == []  # no opensim.log, nothing written
     assert document["knee_model"] == "opensim"
     assert abs(document["best"]["knee_torque_nm"] - document["target_torque_nm"]) < 0.02 * document["target_torque_nm"]
     top = document["reachable_torque_nm"][1]
@@ -95,6 +97,12 @@ def test_opensim_knee_from_the_command_line(opensim_available):
         capture_output=True, text=True,
     )
     assert bad.returncode == 2 and "reachable range" in bad.stderr and len(bad.stderr.strip().splitlines()) == 1
+    outside = subprocess.run(
+        [sys.executable, "-m", "synergysim", "evolve", "--angle", "150", "--activations", "RF=1"],
+        capture_output=True, text=True,
+    )
+    assert outside.returncode == 2 and len(outside.stderr.strip().splitlines()) == 1
+    assert "--angle" in outside.stderr and "-10 to 120 deg" in outside.stderr
 
 
 @pytest.fixture

@@ -48,3 +48,16 @@ def test_figure_has_one_bar_per_muscle_and_pattern_with_the_torques(natural, tmp
     assert "natural (150.0 N·m)" in labels[0] and "151.2 N·m" in labels[2]
     fig.savefig(tmp_path / "bars.png")
     assert (tmp_path / "bars.png").stat().st_size > 1000
+
+
+def test_knee_muscle_share_leaves_ta_out(natural):
+    from synergysim.evolve.compare import KNEE_MUSCLES
+
+    with_ta = natural.copy()
+    with_ta[6] = 1.0  # the max-gene rule's free gene
+    assert quadriceps_share(with_ta) == pytest.approx(2.5 / (natural[:6].sum() + 1.0))
+    assert quadriceps_share(with_ta, over=KNEE_MUSCLES) == pytest.approx(2.5 / natural[:6].sum())
+    out = compare_patterns(natural, with_ta)
+    assert out["quadriceps_share_knee_muscles"]["evolved"] == pytest.approx(out["quadriceps_share_knee_muscles"]["natural"])
+    assert out["quadriceps_share"]["evolved"] < out["quadriceps_share"]["natural"]
+    assert np.isnan(quadriceps_share(np.r_[np.zeros(6), 1.0], over=KNEE_MUSCLES))

@@ -72,6 +72,50 @@ def test_solution_space_samples_ranges_and_the_natural_pattern(knee):
     assert np.all(np.diff(widths) < 0)
 
 
+def test_the_ga_on_the_opensim_knee_is_deterministic_for_a_seed(knee, ga_runs):
+    from synergysim.evolve import evolve_activations
+
+    first, second = ga_runs[20.0]
+    again = evolve_activations(knee, angle_deg=20.0, natural_activations=NATURAL, solver="ga", seed=first.seed)
+    assert np.array_equal(again.activations, first.activations)
+    assert again.history == first.history
+    assert not np.array_equal(first.activations, second.activations)
+
+
+def test_solution_space_samples_reproduce_the_torque_in_opensim_itself(knee):
+    """The sample is drawn on the fast evaluator; OpenSim's own static torque (equilibrateMuscles)
+    must reproduce the target within 1% for every sample too."""
+    from synergysim.evolve import sample_level_set
+    from synergysim.protocol import isometric_knee_torque
+    from synergysim.recording import CANONICAL_MUSCLES
+
+    torque = float(knee.muscle_torque(20.0, NATURAL[None, :])[0])
+    for max_gene in (False, True):
+        samples = sample_level_set(knee, angle_deg=20.0, target_torque_nm=torque, n_samples=14, seed=5, max_gene=max_gene)
+        assert len(samples) == 14
+        for pattern in samples:
+            result = isometric_knee_torque(knee.model, 20.0, dict(zip(CANONICAL_MUSCLES, pattern)), include_gravity=False)
+            assert result.knee_torque_nm == pytest.approx(torque, rel=0.01)
+        if max_gene:
+            assert samples.max(axis=1) == pytest.approx(np.ones(len(samples)))
+
+
+def test_max_gene_rule_does_not_constrain_the_knee_muscles_because_ta_is_free(knee):
+    """TA does not cross the knee: with TA = 1 every pattern of the other six obeys the max-gene
+    rule, so the per-muscle ranges with and without the rule coincide on the OpenSim knee."""
+    from synergysim.evolve import activation_ranges, reachable_torque_range
+    from synergysim.evolve.space import muscle_gains
+
+    assert muscle_gains(knee, 20.0)[6] == 0.0 and np.all(muscle_gains(knee, 20.0)[:6] != 0.0)
+    for fraction in (0.3, 0.9):
+        _, top = reachable_torque_range(knee, 20.0)
+        plain = activation_ranges(knee, angle_deg=20.0, target_torque_nm=fraction * top)
+        ruled = activation_ranges(knee, angle_deg=20.0, target_torque_nm=fraction * top, max_gene=True)
+        assert ruled == pytest.approx(plain, abs=1e-7)
+        assert ruled[6] == pytest.approx([0.0, 1.0])
+    assert np.any(plain[:6, 0] > 0.05)  # near the maximum the knee muscles are constrained, by the torque
+
+
 def test_unreachable_torque_states_the_reachable_range(knee):
     from synergysim.evolve import evolve_activations, reachable_torque_range
 

@@ -125,3 +125,31 @@ def test_ga_operators_are_configurable(knee, natural):
     wild = run_ga(_objective(knee, natural), generations=6, population=20, seed=5, mutation=PM(prob=1.0, eta=1.0))
     assert np.abs(default.activations - wild.activations).max() > 1e-6
     assert wild.history[-1]["best_fitness"] >= wild.history[0]["best_fitness"]
+
+
+def test_evolve_activations_passes_ga_operators_through(knee, natural):
+    from pymoo.operators.mutation.pm import PM
+
+    options = dict(angle_deg=60.0, natural_activations=natural, generations=6, population=20, seed=5)
+    default = evolve_activations(knee, **options)
+    wild = evolve_activations(knee, **options, ga_operators={"mutation": PM(prob=1.0, eta=1.0)})
+    direct = run_ga(_objective(knee, natural), generations=6, population=20, seed=5, mutation=PM(prob=1.0, eta=1.0))
+    assert np.array_equal(wild.activations, direct.activations)
+    assert np.abs(default.activations - wild.activations).max() > 1e-6
+    with pytest.raises(InputError, match="ga_operators"):
+        evolve_activations(knee, **options, ga_operators={"survival": None})
+
+
+def test_tie_break_never_overrides_a_real_fitness_difference(knee, natural):
+    """The loss orders patterns as the paper's fitness does unless their fitness differs by less
+    than tie_break x the difference of their relative torque residuals."""
+    objective = _objective(knee, natural, max_gene=False)
+    rng = np.random.default_rng(11)
+    X = np.clip(natural + rng.normal(0, 0.08, (300, 7)), 0, 1)
+    values = objective.evaluate(X)
+    fitness, loss = values["fitness"], values["loss"]
+    residual = np.abs(values["knee_torque_nm"] - objective.target.target_torque_nm) / abs(objective.target.target_torque_nm)
+    df = fitness[:, None] - fitness[None, :]
+    clear = np.abs(df) > objective.tie_break * np.abs(residual[:, None] - residual[None, :])
+    assert clear.sum() > 1000
+    assert np.all(np.sign(df[clear]) == -np.sign((loss[:, None] - loss[None, :])[clear]))

@@ -132,6 +132,52 @@ def test_scaling_to_a_subject():
     assert rf_scaled.getTendonSlackLength() > rf_base.getTendonSlackLength()
 
 
+def _joint_centres(model):
+    import opensim
+
+    state = opensim.State(model.state)
+    model.set_knee_angle(state, 0.0)
+    model.osim_model.realizePosition(state)
+    bodies = model.osim_model.getBodySet()
+    return {name: np.array(bodies.get(name).getPositionInGround(state).to_numpy())
+            for name in ("femur_r", "tibia_r", "talus_r")}
+
+
+def test_scaling_sets_segment_lengths_masses_and_paths_but_not_forces(knee_model):
+    """What scaling changes: the hip-knee and knee-ankle distances become the given ones; masses
+    follow the body-mass ratio and inertias also the length factor squared; path points on the
+    tibia move with it; fibre and tendon slack lengths follow the path; Fmax stays."""
+    mass, thigh, shank = 90.0, 0.45, 0.40
+    scaled = build_knee_model(mass_kg=mass, thigh_length_m=thigh, shank_length_m=shank)
+    centres = _joint_centres(scaled)
+    assert np.linalg.norm(centres["tibia_r"] - centres["femur_r"]) == pytest.approx(thigh, abs=1e-9)
+    assert np.linalg.norm(centres["talus_r"] - centres["tibia_r"]) == pytest.approx(shank, abs=1e-9)
+    mass_ratio, shank_factor = mass / 75.16, shank / 0.43
+    ours, base = scaled.osim_model, knee_model.osim_model
+    assert ours.getTotalMass(scaled.state) == pytest.approx(mass_ratio * base.getTotalMass(knee_model.state), rel=1e-9)
+    tibia, tibia_base = ours.getBodySet().get("tibia_r"), base.getBodySet().get("tibia_r")
+    assert tibia.getMassCenter().get(1) == pytest.approx(shank_factor * tibia_base.getMassCenter().get(1), rel=1e-9)
+    assert tibia.getInertia().getMoments().get(0) == pytest.approx(
+        mass_ratio * shank_factor**2 * tibia_base.getInertia().getMoments().get(0), rel=1e-9)
+    import opensim
+
+    def insertion(model):  # semitendinosus' last (fixed) point, on the tibia
+        points = model.getMuscles().get("semiten_r").getGeometryPath().getPathPointSet()
+        return np.array(opensim.PathPoint.safeDownCast(points.get(points.getSize() - 1)).get_location().to_numpy())
+
+    assert insertion(ours) == pytest.approx(shank_factor * insertion(base), rel=1e-9)
+    for name in knee_model.muscle_names.values():
+        a, b = ours.getMuscles().get(name), base.getMuscles().get(name)
+        assert a.getMaxIsometricForce() == b.getMaxIsometricForce()
+        if name in ("semiten_r", "vas_lat_r", "rect_fem_r"):  # both segments longer or shorter
+            assert a.getOptimalFiberLength() != pytest.approx(b.getOptimalFiberLength(), rel=1e-3)
+    # a longer shank alone: the knee's gravity moment grows with the lever arm and the mass
+    longer = build_knee_model(shank_length_m=0.43 * 1.2)
+    assert gravity_moment(longer, 0.0) < 1.1 * gravity_moment(knee_model, 0.0)
+    assert _joint_centres(longer)["talus_r"] - _joint_centres(longer)["tibia_r"] == pytest.approx(
+        1.2 * (_joint_centres(knee_model)["talus_r"] - _joint_centres(knee_model)["tibia_r"]), abs=1e-9)
+
+
 def test_quadriceps_moment_arms_are_physiological(knee_model):
     """Quadriceps moment arms of 2-6 cm over 0-90 deg (Buford et al. 1997, IEEE Trans Rehabil Eng
     5:367-379; Herzog & Read 1993, J Anat 182:213-230: ~3-5 cm)."""
@@ -145,8 +191,9 @@ def test_quadriceps_moment_arms_are_physiological(knee_model):
 
 def test_maximal_quadriceps_torque_of_an_adult_is_physiological(knee_model):
     """120-350 N·m at 60 deg: adult isometric knee-extension MVC torque peaks near 60-70 deg at
-    about 150-300 N·m (Pincivero et al. 2004, J Biomech 37:1689-1697; Kooistra et al. 2007,
-    J Electromyogr Kinesiol 17:246-256; Anderson et al. 2007, J Biomech 40:3105-3113)."""
+    about 150-300 N·m (Pincivero et al. 2004, J Biomech 37:1689-1697, isometric knee-extension
+    torque of young adults over the knee angle; Anderson et al. 2007, J Biomech 40:3105-3113,
+    maximal knee-extension torque as a function of joint angle and velocity)."""
     result = isometric_knee_torque(knee_model, 60.0, {"RF": 1.0, "VL": 1.0, "VM": 1.0})
     assert 120.0 <= result.knee_torque_nm <= 350.0
 

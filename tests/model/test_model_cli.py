@@ -101,3 +101,20 @@ def test_help_of_every_command():
     for args in (("torque",), ("model",), ("model", "export"), ("model", "curves"), ("model", "picture")):
         out = run(*args, "--help")
         assert out.returncode == 0 and "Usage" in out.stdout
+
+
+def test_user_model_flexion_sign_option(knee_model, tmp_path):
+    """--flexion-sign overrides the detected sign: gait2392's sign (-1) gives the built model's
+    torque; the wrong sign (+1) turns the range to -120..10 deg, so 30 deg is out of range."""
+    path = knee_model.export(tmp_path / "knee.osim")
+    right = run("torque", "--angle", "30", "--activations", "VL=1", "--model", str(path), "--flexion-sign", "-1", "--json")
+    assert right.returncode == 0, right.stderr
+    from synergysim.protocol import isometric_knee_torque
+
+    expected = isometric_knee_torque(knee_model, 30.0, {"VL": 1.0}).knee_torque_nm
+    assert json.loads(right.stdout)["knee_torque_nm"] == pytest.approx(expected, rel=1e-9)
+    wrong = run("torque", "--angle", "30", "--activations", "VL=1", "--model", str(path), "--flexion-sign", "+1")
+    assert wrong.returncode == 2 and len(wrong.stderr.strip().splitlines()) == 1
+    assert "--angle" in wrong.stderr and "-120 to 10 deg" in wrong.stderr
+    built = run("torque", "--angle", "30", "--activations", "VL=1", "--flexion-sign", "+1")
+    assert built.returncode == 2 and "--flexion-sign" in built.stderr

@@ -45,6 +45,13 @@ def main(argv=None) -> int:
     except click.exceptions.Abort:
         click.echo("synergysim: aborted", err=True)
         sys.exit(130)
+    except click.exceptions.UsageError as error:  # a bad option or argument is bad input: one line, exit 2
+        if type(error).__name__ == "NoArgsIsHelpError":  # a command without arguments shows its help
+            error.show()
+            sys.exit(error.exit_code)
+        command = f" {error.ctx.info_name}" if error.ctx is not None and error.ctx.parent is not None else ""
+        click.echo(f"synergysim{command}: error: {error.format_message()}", err=True)
+        sys.exit(2)
     except click.exceptions.ClickException as error:
         error.show()
         sys.exit(error.exit_code)

@@ -8,6 +8,7 @@ from pathlib import Path
 import click
 
 from synergysim.cli._output import emit_json
+from synergysim.cli.io_commands import read_options, read_path, reader_keywords
 from synergysim.errors import InputError
 
 
@@ -24,35 +25,43 @@ def parse_trials(text: str) -> int | str:
     return value
 
 
-def _load(path: str):
-    """A Study for a folder, else a one-recording list."""
-    from synergysim.io import read, read_study
+def _load(path: str, reading: dict):
+    """The recordings at ``path``: a Study for a folder, else a one-recording list.
+
+    ``reading`` holds the values of the reading options (``--map`` ...; see
+    :func:`synergysim.cli.io_commands.reader_keywords`).
+    """
+    from synergysim.recording import Recording
 
     target = Path(path)
     if not target.exists():
         raise InputError(target, "no such file or folder")
-    if target.is_dir():
-        study = read_study(target)
-        if not study.recordings:
-            reasons = "; ".join(f"{s}: {why}" for s, why in study.failures[:3])
-            raise InputError(target, "no readable recording in the folder" + (f" ({reasons})" if reasons else ""))
-        return study
-    return [read(target)]
+    found = read_path(target, reader_keywords(**reading))
+    return [found] if isinstance(found, Recording) else found
 
 
 _TRIALS_HELP = "Contractions per recording (k of K-means), or 'auto' to find how many."
+_trials_option = click.option("--trials", "n_trials", default="6", show_default=True, help=_TRIALS_HELP)
+_json_option = click.option("--json", "as_json", is_flag=True, help="Write one JSON document to stdout.")
+
+
+def _method_option(help_text: str):
+    return click.option("--method", type=click.Choice(["paper", "standard"]), default="paper", show_default=True,
+                        help=help_text)
 
 
 @click.command("trials")
 @click.argument("file", type=click.Path(dir_okay=False))
-@click.option("--trials", "n_trials", default="6", show_default=True, help=_TRIALS_HELP)
-@click.option("--json", "as_json", is_flag=True, help="Write one JSON document to stdout.")
-def trials_command(file, n_trials, as_json):
+@_trials_option
+@_json_option
+@read_options
+def trials_command(file, n_trials, as_json, **reading):
     """Localise the contractions (trials) of one recording FILE (the paper's method)."""
     from synergysim.emg.trials import locate_recording_activity
 
-    (recording,) = _load(file)
-    found = locate_recording_activity(recording, n_trials=parse_trials(n_trials))
+    n_trials = parse_trials(n_trials)
+    (recording,) = _load(file, reading)
+    found = locate_recording_activity(recording, n_trials=n_trials)
     trials = [t.as_dict() for t in found.trials]
     if as_json:
         emit_json({"source": str(file), "snr_db": found.snr_db, "trials": trials, "notes": found.notes})
@@ -92,27 +101,33 @@ def _given_trials(recordings, times, event, event_end, duration):
 
 @click.command("activations")
 @click.argument("file_or_study", type=click.Path())
-@click.option("--trials", "n_trials", default="6", show_default=True, help=_TRIALS_HELP)
-@click.option("--method", type=click.Choice(["paper", "standard"]), default="paper", show_default=True,
-              help="The paper's frequency-weighted amplitude, or the SENIAM envelope pipeline.")
+@_trials_option
+@_method_option("The paper's frequency-weighted amplitude, or the SENIAM envelope pipeline.")
 @click.option("--cutoff", "cutoff_hz", type=float, default=None, help="Paper method: a given cut-off (Hz).")
 @click.option("--times", type=click.Path(dir_okay=False), default=None,
               help="Given trials instead of localisation: CSV with start_s, end_s (and recording for a study).")
 @click.option("--event", default=None, help="Given trials: each event of this name (e.g. Spike2 marker) starts one.")
 @click.option("--event-end", default=None, help="With --event: the event name that ends a trial.")
 @click.option("--duration", type=float, default=None, help="With --event: trial length in seconds.")
-@click.option("--json", "as_json", is_flag=True, help="Write one JSON document to stdout.")
+@_json_option
 @click.option("--out", type=click.Path(dir_okay=False), default=None, help="Write the activation table (CSV).")
-def activations_command(file_or_study, n_trials, method, cutoff_hz, times, event, event_end, duration, as_json, out):
+@read_options
+def activations_command(file_or_study, n_trials, method, cutoff_hz, times, event, event_end, duration, as_json, out,
+                        **reading):
     """Activations (0-1) per muscle and trial of a recording file or a study folder."""
     from synergysim.emg.activations import compute_activations
 
     if as_json and out:
         raise InputError("--out", "give either --json or --out, not both")
-    recordings = _load(file_or_study)
+    n_trials = parse_trials(n_trials)
+    recordings = _load(file_or_study, reading)
     given = _given_trials(list(recordings), times, event, event_end, duration)
-    result = compute_activations(recordings, method=method, n_trials=parse_trials(n_trials), cutoff_hz=cutoff_hz,
-                                 trials=given)
+    try:
+        result = compute_activations(recordings, method=method, n_trials=n_trials, cutoff_hz=cutoff_hz, trials=given)
+    except InputError as error:
+        if error.source == "cutoff_hz":
+            raise InputError("--cutoff", error.reason) from None
+        raise
     table = result.table
     if out:
         try:
@@ -138,15 +153,15 @@ def activations_command(file_or_study, n_trials, method, cutoff_hz, times, event
 
 @click.command("synergies")
 @click.argument("study", type=click.Path())
-@click.option("--trials", "n_trials", default="6", show_default=True, help=_TRIALS_HELP)
-@click.option("--method", type=click.Choice(["paper", "standard"]), default="paper", show_default=True,
-              help="Activation pipeline.")
+@_trials_option
+@_method_option("Activation pipeline.")
 @click.option("--vaf", "vaf_threshold", type=float, default=0.9, show_default=True,
               help="Smallest variance accounted for (0-1).")
 @click.option("--by", type=click.Choice(["subject", "all"]), default="subject", show_default=True,
               help="One synergy set per subject (and their similarity), or one for all trials.")
-@click.option("--json", "as_json", is_flag=True, help="Write one JSON document to stdout.")
-def synergies_command(study, n_trials, method, vaf_threshold, by, as_json):
+@_json_option
+@read_options
+def synergies_command(study, n_trials, method, vaf_threshold, by, as_json, **reading):
     """Muscle synergies (NMF of the trial activations) of a study, chosen by VAF."""
     from synergysim.emg.activations import compute_activations
     from synergysim.emg.analysis import activation_matrix
@@ -154,7 +169,8 @@ def synergies_command(study, n_trials, method, vaf_threshold, by, as_json):
 
     if not 0 < vaf_threshold <= 1:
         raise InputError("--vaf", f"must lie in (0, 1], got {vaf_threshold}")
-    result = compute_activations(_load(study), method=method, n_trials=parse_trials(n_trials))
+    n_trials = parse_trials(n_trials)
+    result = compute_activations(_load(study, reading), method=method, n_trials=n_trials)
     table = result.table.dropna(subset=["activation"])
     if table.empty:
         raise InputError(study, "no trial with usable activations")
@@ -179,7 +195,7 @@ def synergies_command(study, n_trials, method, vaf_threshold, by, as_json):
         emit_json(document)
         return
     for name, r in found.items():
-        click.echo(f"{name}: {r.n_synergies} synergies, VAF {100 * r.vaf:.1f} %")
+        click.echo(f"{name}: {r.n_synergies} {'synergy' if r.n_synergies == 1 else 'synergies'}, VAF {100 * r.vaf:.1f} %")
         click.echo(r.weights_table().round(3).to_string())
     if similarity is not None:
         click.echo("similarity (mean cosine after optimal matching):")

@@ -106,29 +106,34 @@ def _rename_option_errors(function, *args, **kwargs):
         raise
 
 
-@click.command("info")
-@click.argument("path", type=click.Path(path_type=Path))
-@click.option("--json", "as_json", is_flag=True, help="Print one JSON document instead of text.")
-@click.option("--map", "mapping_text", metavar="CH=MUSCLE,...",
-              help='Which channel is which muscle or signal, e.g. "prox_EMG=VL,dist_EMG=RF,k_torque=torque" '
-                   "(channel name or 0-based index; '-' drops a channel).")
-@click.option("--rate", "rate_hz", type=float, help="EMG sampling rate in Hz, for files that do not carry it.")
-@click.option("--format", "fmt", type=click.Choice(_FORMATS), help="Force a reader instead of detecting the format.")
-@click.option("--unit", help="EMG unit in the file (V, mV, uV) when it does not say.")
-@click.option("--time-column", help="Generic CSV: name or index of the time column (seconds).")
-@click.option("--keep-unknown", is_flag=True, help="Keep channels with unknown names under their own names.")
-@click.option("--require", "required", metavar="MUSCLES", help="Comma-separated muscles that must be present.")
-@click.option("--torque-scale", "torque_nm_per_unit", type=float,
-              help="Torque calibration, N·m per file unit (for files that give no torque unit).")
-def info_command(path, as_json, mapping_text, rate_hz, fmt, unit, time_column, keep_unknown, required,
-                 torque_nm_per_unit):
-    """Say what PATH holds: a recording file (format, muscles, rates, duration, aux signals, events,
-    metadata) or a study folder in the Leeds layout (subjects x angles x positions, failures).
+#: The options that say how to read a file, shared by every command that reads recordings.
+_READ_OPTIONS = (
+    click.option("--map", "mapping_text", metavar="CH=MUSCLE,...",
+                 help='Which channel is which muscle or signal, e.g. "prox_EMG=VL,dist_EMG=RF,k_torque=torque" '
+                      "(channel name or 0-based index; '-' drops a channel)."),
+    click.option("--rate", "rate_hz", type=float, help="EMG sampling rate in Hz, for files that do not carry it."),
+    click.option("--format", "fmt", type=click.Choice(_FORMATS),
+                 help="Force a reader instead of detecting the format."),
+    click.option("--unit", help="EMG unit in the file (V, mV, uV) when it does not say."),
+    click.option("--time-column", help="Generic CSV: name or index of the time column (seconds)."),
+    click.option("--keep-unknown", is_flag=True, help="Keep channels with unknown names under their own names."),
+    click.option("--require", "required", metavar="MUSCLES", help="Comma-separated muscles that must be present."),
+    click.option("--torque-scale", "torque_nm_per_unit", type=float,
+                 help="Torque calibration, N·m per file unit (for files that give no torque unit)."),
+)
 
-    Bad input ends with one line naming the file and the problem, and exit code 2.
-    """
-    from synergysim.io import read, read_study
 
+def read_options(command):
+    """Decorator adding the reading options (``--map``, ``--rate``, ``--format`` ...) to a command;
+    the command receives them as keywords for :func:`reader_keywords`."""
+    for option in reversed(_READ_OPTIONS):
+        command = option(command)
+    return command
+
+
+def reader_keywords(*, mapping_text=None, rate_hz=None, fmt=None, unit=None, time_column=None,
+                    keep_unknown=False, required=None, torque_nm_per_unit=None) -> dict:
+    """The values of the reading options as keywords of :func:`synergysim.io.read` (only those given)."""
     options = {}
     if mapping_text:
         options["mapping"] = parse_mapping(mapping_text)
@@ -146,9 +151,36 @@ def info_command(path, as_json, mapping_text, rate_hz, fmt, unit, time_column, k
         options["torque_nm_per_unit"] = torque_nm_per_unit
     if fmt is not None:
         options["fmt"] = fmt
+    return options
 
+
+def read_path(path, options: dict):
+    """A :class:`~synergysim.recording.Study` for a folder, a
+    :class:`~synergysim.recording.Recording` for a file; errors about an option name the
+    command-line option (``--rate``, not ``rate_hz``)."""
+    from synergysim.io import read, read_study
+
+    path = Path(path)
     if path.is_dir():
-        study = _rename_option_errors(read_study, path, **options)
+        return _rename_option_errors(read_study, path, **options)
+    return _rename_option_errors(read, path, **options)
+
+
+@click.command("info")
+@click.argument("path", type=click.Path(path_type=Path))
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON document instead of text.")
+@read_options
+def info_command(path, as_json, **reading):
+    """Say what PATH holds: a recording file (format, muscles, rates, duration, aux signals, events,
+    metadata) or a study folder in the Leeds layout (subjects x angles x positions, failures).
+
+    Bad input ends with one line naming the file and the problem, and exit code 2.
+    """
+    from synergysim.recording import Study
+
+    read = read_path(path, reader_keywords(**reading))
+    if isinstance(read, Study):
+        study = read
         summary = study.summary()
         summary["grid"] = _grid(study)
         summary["recordings"] = [
@@ -161,7 +193,7 @@ def info_command(path, as_json, mapping_text, rate_hz, fmt, unit, time_column, k
         else:
             click.echo("\n".join(_study_text(study, summary)))
         return 0
-    recording = _rename_option_errors(read, path, **options)
+    recording = read
     summary = recording.summary()
     if as_json:
         emit_json({"kind": "recording", **summary, "metadata": recording.metadata})

@@ -14,28 +14,43 @@ from synergysim.cli._output import emit_json, parse_float_list, parse_muscle_val
 _MODEL_HELP = "A user OpenSim model (.osim) instead of the built-in gait2392-based knee model."
 
 
+_MODEL_KEYS = ("model_path", "knee_coordinate", "flexion_sign", "hip_flexion_deg", "ankle_deg")
+
+
 def _model_options(function):
+    """Add the model options; the command receives them as one ``model_options`` dict."""
+    import functools
+
+    @functools.wraps(function)
+    def command(**kwargs):
+        kwargs["model_options"] = {key: kwargs.pop(key) for key in _MODEL_KEYS}
+        return function(**kwargs)
+
     options = [
         click.option("--model", "model_path", type=click.Path(dir_okay=False), default=None, help=_MODEL_HELP),
         click.option("--knee-coordinate", default=None, help="Knee coordinate of a user model (found when not given, e.g. knee_angle_r)."),
+        click.option("--flexion-sign", type=click.Choice(["+1", "-1"]), default=None,
+                     help="Whether a user model's knee coordinate grows (+1) or falls (-1, gait2392) with flexion; detected from its range when not given."),
         click.option("--hip-flexion", "hip_flexion_deg", type=float, default=0.0, show_default=True, help="Held hip flexion, degrees (0 = supine)."),
         click.option("--ankle", "ankle_deg", type=float, default=0.0, show_default=True, help="Held ankle angle, degrees (0 = neutral, + = dorsiflexion)."),
     ]
     for option in reversed(options):
-        function = option(function)
-    return function
+        command = option(command)
+    return command
 
 
-def _knee_model(model_path, knee_coordinate, hip_flexion_deg, ankle_deg):
+def _knee_model(*, model_path, knee_coordinate, flexion_sign, hip_flexion_deg, ankle_deg):
     from synergysim.errors import InputError
     from synergysim.model import build_knee_model, load_model
 
     if model_path is None:
-        if knee_coordinate is not None:
-            raise InputError("--knee-coordinate", "only for a user model (--model PATH)")
+        for option, value in (("--knee-coordinate", knee_coordinate), ("--flexion-sign", flexion_sign)):
+            if value is not None:
+                raise InputError(option, "only for a user model (--model PATH)")
         return build_knee_model(hip_flexion_deg=hip_flexion_deg, ankle_deg=ankle_deg)
-    return load_model(Path(model_path), knee_coordinate=knee_coordinate, hip_flexion_deg=hip_flexion_deg,
-                      ankle_deg=ankle_deg)
+    return load_model(Path(model_path), knee_coordinate=knee_coordinate,
+                      flexion_sign=None if flexion_sign is None else int(flexion_sign),
+                      hip_flexion_deg=hip_flexion_deg, ankle_deg=ankle_deg)
 
 
 def _check_values(values: dict, option: str) -> None:
@@ -48,6 +63,16 @@ def _check_values(values: dict, option: str) -> None:
             raise InputError(option, f"activation of {muscle} is {value:g}, outside [0, 1]")
 
 
+def _model_at(angle_deg, activations_text, model_options):
+    """(model, checked angle, checked activations) of a command; the activations are checked
+    before the model is built, so a typo fails fast."""
+    values = parse_muscle_values(activations_text, "--activations")
+    _check_values(values, "--activations")
+    model = _knee_model(**model_options)
+    angle = model.check_angle(angle_deg, source="--angle")
+    return model, angle, model.check_activations(values, source="--activations")
+
+
 @click.command("torque")
 @click.option("--angle", "angle_deg", type=float, required=True, help="Knee flexion angle, degrees (0 = straight).")
 @click.option("--activations", "activations_text", required=True, help="Muscle activations in [0, 1], e.g. RF=1,VL=0.8,VM=0.9 (muscles not given are 0).")
@@ -57,15 +82,11 @@ def _check_values(values: dict, option: str) -> None:
               help="Counter-torque search: halve a bracket, or the paper's increasing ramp.")
 @_model_options
 @click.option("--json", "as_json", is_flag=True, help="Write one JSON document to stdout.")
-def torque_command(angle_deg, activations_text, method, search, model_path, knee_coordinate, hip_flexion_deg, ankle_deg, as_json):
+def torque_command(angle_deg, activations_text, method, search, model_options, as_json):
     """Knee torque (N·m, extension positive) of the muscles at --angle with --activations."""
     from synergysim.protocol import counter_torque_protocol, isometric_knee_torque
 
-    values = parse_muscle_values(activations_text, "--activations")
-    _check_values(values, "--activations")
-    model = _knee_model(model_path, knee_coordinate, hip_flexion_deg, ankle_deg)
-    angle = model.check_angle(angle_deg, source="--angle")
-    values = model.check_activations(values, source="--activations")
+    model, angle, values = _model_at(angle_deg, activations_text, model_options)
     static = isometric_knee_torque(model, angle, values)
     document = {
         "angle_deg": angle,
@@ -140,12 +161,12 @@ def export_command(out_path, hip_flexion_deg, ankle_deg, knee_joint, mass_kg, th
 @_model_options
 @click.option("--figure", "figure_path", type=click.Path(dir_okay=False), default=None, help="Also draw the curves to this image.")
 @click.option("--json", "as_json", is_flag=True, help="Write one JSON document to stdout.")
-def curves_command(angles_text, model_path, knee_coordinate, hip_flexion_deg, ankle_deg, figure_path, as_json):
+def curves_command(angles_text, model_options, figure_path, as_json):
     """Moment arms of each muscle and maximal isometric torques over the knee angle."""
     from synergysim.model.curves import model_curves, plot_curves
 
     angles = parse_float_list(angles_text, "--angles")
-    model = _knee_model(model_path, knee_coordinate, hip_flexion_deg, ankle_deg)
+    model = _knee_model(**model_options)
     for angle in angles:
         model.check_angle(angle, source="--angles")
     curves = model_curves(model, angles)
@@ -170,16 +191,12 @@ def curves_command(angles_text, model_path, knee_coordinate, hip_flexion_deg, an
 @click.option("--counter-torque", "counter_torque_nm", type=float, default=None,
               help="Counter torque to draw, N·m (default: the one holding the knee, muscles + gravity, static).")
 @_model_options
-def picture_command(out_path, angle_deg, activations_text, counter_torque_nm, model_path, knee_coordinate, hip_flexion_deg, ankle_deg):
+def picture_command(out_path, angle_deg, activations_text, counter_torque_nm, model_options):
     """A sagittal picture of the leg: bones, muscles coloured by activation, counter torque arrow."""
     from synergysim.model.picture import leg_picture
     from synergysim.protocol import isometric_knee_torque
 
-    values = parse_muscle_values(activations_text, "--activations")
-    _check_values(values, "--activations")
-    model = _knee_model(model_path, knee_coordinate, hip_flexion_deg, ankle_deg)
-    angle = model.check_angle(angle_deg, source="--angle")
-    values = model.check_activations(values, source="--activations")
+    model, angle, values = _model_at(angle_deg, activations_text, model_options)
     if counter_torque_nm is None:
         static = isometric_knee_torque(model, angle, values)
         counter_torque_nm = static.knee_torque_nm + static.gravity_moment_nm

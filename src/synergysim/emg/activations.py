@@ -180,6 +180,7 @@ def compute_activations(
     check_option("scope", scope, ("subject", "recording", "trial"))
     if reference_muscle == "default":
         reference_muscle = "RF" if method == "paper" else None
+    unread = list(getattr(recordings, "failures", None) or [])  # a Study's files that could not be read
     recordings = _as_recordings(recordings)
     if not recordings:
         raise InputError("recordings", "no recordings to analyse")
@@ -188,7 +189,7 @@ def compute_activations(
             raise InputError("trials", "a list of trials fits one recording; give a dict recording id -> trials")
         trials = {recording_id(recordings[0], 0): trials}
     trials = dict(trials or {})
-    notes: list[str] = []
+    notes: list[str] = [f"{source}: not read ({reason}); it adds no rows" for source, reason in unread]
     found_trials: dict[str, list[Trial]] = {}
     localisations: dict[str, Localisation] = {}
     quality_rows = []

@@ -144,14 +144,9 @@ def envelope_matrix(recording, *, trials=None, step_s: float = 0.02, normalise: 
     -------
     DataFrame indexed by time (s), one column per muscle; volts, or [0, 1] if normalised.
     """
-    from synergysim.emg.filters import band_edges, linear_envelope
+    from synergysim.emg.filters import linear_envelope
 
-    if "band_hz" in envelope_options:
-        low, high, _ = band_edges(recording.rate_hz, *envelope_options["band_hz"])
-        envelope_options = {**envelope_options, "band_hz": (low, high)}
-    else:
-        low, high, _ = band_edges(recording.rate_hz, 20.0, 450.0)
-        envelope_options = {**envelope_options, "band_hz": (low, high)}
+    # the band-pass keeps its upper edge below Nyquist itself (synergysim.emg.filters.band_edges)
     envelope = linear_envelope(recording.emg, recording.rate_hz, **envelope_options)
     step = max(1, int(round(step_s * recording.rate_hz)))
     index = np.arange(0, recording.n_samples, step)

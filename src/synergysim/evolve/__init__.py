@@ -6,6 +6,18 @@ a_target|)`` and max-gene rule; CMA-ES (:func:`run_cmaes`); static optimisation
 evolved comparisons (:func:`compare_patterns`) and the paper's Figs. 10-11
 (:func:`plot_natural_vs_evolved`). All of it sees the knee through
 :class:`KneeTorqueFunction`; :func:`evolve_activations` is the one entry point.
+
+Two properties of the model shape the results (details in :class:`RestingAngleObjective` and
+:func:`rescale_max_gene`):
+
+- The model's maximal extension torque peaks near 30 deg of flexion (gait2392's muscle
+  parameters; in vivo peaks lie nearer 60-70 deg). Past the peak the torque balance under the
+  paper's constant counter torque is unstable: the knee runs away from the target angle even
+  for an exact torque match, so the paper's fitness stays below 1 at 60-90 deg. A tiny
+  torque-residual tie-break (default 1e-6) orders patterns the fitness cannot tell apart, and
+  ``result.info["equilibrium_stable"]`` says whether the balance at the target is stable.
+- With the max-gene rule, TA (which does not cross the knee) can be set to 1 at no cost, so the
+  rule does not constrain the knee muscles; an evolved TA of 1 is an artefact of the rule.
 """
 
 from synergysim.evolve.analytic import LinearKneeTorque

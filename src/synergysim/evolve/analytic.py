@@ -8,7 +8,7 @@ known exactly, so the searches of :mod:`synergysim.evolve` can be held to them. 
 for tests and examples, not a model of a knee: use :mod:`synergysim.protocol` for that.
 
 Default numbers are of the right order for an adult knee: peak isometric extension torque about
-210 N·m near 60-70 deg of flexion (Knapik et al. 1983, Med Sci Sports Exerc 15:58), flexion
+210 N·m near 60-70 deg of flexion (Knapik et al. 1983, Phys Ther 63:938-947), flexion
 torque about 95 N·m, and a shank+foot of 3.5 kg with its centre of mass 0.25 m from the knee
 (Winter 2009, Biomechanics and Motor Control of Human Movement, Table 4.1, for a 75 kg adult).
 The tibialis anterior does not cross the knee, so its knee torque is zero.

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from synergysim.evolve.objective import RestingAngleObjective
+from synergysim.evolve.objective import RestingAngleObjective, check_search_size
 from synergysim.evolve.result import EvolveResult
 
 
@@ -35,12 +35,7 @@ def run_cmaes(
     """
     import cma
 
-    from synergysim.errors import InputError
-
-    if int(generations) < 1:
-        raise InputError("--generations", f"must be at least 1, got {generations}")
-    if int(population) < 2:
-        raise InputError("--population", f"must be at least 2, got {population}")
+    check_search_size(generations, population)
     x0 = np.random.default_rng(int(seed)).uniform(0.2, 0.8, size=7)
     strategy = cma.CMAEvolutionStrategy(
         x0,

@@ -11,13 +11,21 @@ from synergysim.evolve.objective import activation_dict
 from synergysim.recording import CANONICAL_MUSCLES
 
 QUADRICEPS = ("RF", "VL", "VM")
+#: The muscles that cross the knee (all but TA).
+KNEE_MUSCLES = ("RF", "VL", "VM", "ST", "BF", "MG")
 
 
-def quadriceps_share(activations) -> np.ndarray:
-    """(RF + VL + VM) / sum of all activations, over the last axis (NaN for an all-zero pattern)."""
+def quadriceps_share(activations, *, over=CANONICAL_MUSCLES) -> np.ndarray:
+    """(RF + VL + VM) / summed activation of the muscles ``over`` (default all 7), over the last
+    axis of patterns in CANONICAL_MUSCLES order (NaN where that sum is 0).
+
+    ``over=KNEE_MUSCLES`` leaves TA out: under the max-gene rule TA can sit at 1 for free (it
+    does not cross the knee), which lowers the all-muscle share without saying anything about
+    the knee.
+    """
     a = np.asarray(activations, dtype=float)
     idx = [CANONICAL_MUSCLES.index(m) for m in QUADRICEPS]
-    total = a.sum(axis=-1)
+    total = a[..., [CANONICAL_MUSCLES.index(m) for m in over]].sum(axis=-1)
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(total > 0, a[..., idx].sum(axis=-1) / np.where(total > 0, total, 1.0), np.nan)
 
@@ -47,7 +55,8 @@ def compare_patterns(natural, evolved, *, natural_torque_nm: float | None = None
     Returns a dict: ``natural``, ``evolved`` (muscle -> activation), ``difference``
     (evolved - natural per muscle), ``cosine``, ``pearson_r``, ``mean_absolute_difference``,
     ``quadriceps_share`` {natural, evolved}, ``quadriceps_dominant`` {natural, evolved} (share
-    above one half), and the torques if given.
+    above one half), ``quadriceps_share_knee_muscles`` {natural, evolved} (TA left out, see
+    :func:`quadriceps_share`), and the torques if given.
     """
     n = np.asarray(natural, dtype=float)
     e = np.asarray(evolved, dtype=float)
@@ -62,6 +71,10 @@ def compare_patterns(natural, evolved, *, natural_torque_nm: float | None = None
         "mean_absolute_difference": float(np.mean(np.abs(e - n))),
         "quadriceps_share": {"natural": share_n, "evolved": share_e},
         "quadriceps_dominant": {"natural": bool(share_n > 0.5), "evolved": bool(share_e > 0.5)},
+        "quadriceps_share_knee_muscles": {
+            "natural": float(quadriceps_share(n, over=KNEE_MUSCLES)),
+            "evolved": float(quadriceps_share(e, over=KNEE_MUSCLES)),
+        },
     }
     if natural_torque_nm is not None:
         out["natural_torque_nm"] = float(natural_torque_nm)

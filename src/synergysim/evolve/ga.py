@@ -22,13 +22,17 @@ from pymoo.core.problem import Problem  # noqa: E402
 from pymoo.core.repair import Repair  # noqa: E402
 from pymoo.optimize import minimize  # noqa: E402
 
-from synergysim.errors import InputError  # noqa: E402
-from synergysim.evolve.objective import RestingAngleObjective, rescale_max_gene  # noqa: E402
+from synergysim.evolve.objective import RestingAngleObjective, check_search_size, rescale_max_gene  # noqa: E402
 from synergysim.evolve.result import EvolveResult  # noqa: E402
 
 
 class MaxGeneRepair(Repair):
-    """Rescale every individual so its largest gene is 1 (the paper's maximal-effort rule)."""
+    """Rescale every individual so its largest gene is 1 (the paper's maximal-effort rule).
+
+    pymoo applies a repair to the initial population and to every offspring after crossover
+    and mutation. TA (no knee moment) at 1 satisfies the rule for free; see
+    :func:`~synergysim.evolve.objective.rescale_max_gene`.
+    """
 
     def _do(self, problem, X, **kwargs):
         return rescale_max_gene(X)
@@ -99,17 +103,9 @@ def run_ga(
     EvolveResult
         With ``history`` the best-so-far and mean fitness per generation.
     """
-    if int(generations) < 1:
-        raise InputError("--generations", f"must be at least 1, got {generations}")
-    if int(population) < 2:
-        raise InputError("--population", f"must be at least 2, got {population}")
-    options = {}
-    if crossover is not None:
-        options["crossover"] = crossover
-    if mutation is not None:
-        options["mutation"] = mutation
-    if selection is not None:
-        options["selection"] = selection
+    check_search_size(generations, population)
+    given = {"crossover": crossover, "mutation": mutation, "selection": selection}
+    options = {name: operator for name, operator in given.items() if operator is not None}
     if objective.max_gene:
         options["repair"] = MaxGeneRepair()
     algorithm = GA(pop_size=int(population), eliminate_duplicates=True, **options)

@@ -91,6 +91,13 @@ def rescale_max_gene(activations) -> np.ndarray:
 
     Rows that are all zero become all ones (the only pattern with a gene at 1 on that ray).
     Works on shape (7,) or (n, 7).
+
+    Note: the tibialis anterior does not cross the knee, so setting TA to 1 satisfies the rule
+    at no cost in knee torque. Any pattern of the six knee muscles becomes admissible with
+    TA = 1, and the rule then does not restrict the knee muscles at all (the solution-space
+    ranges with and without the rule are the same; ``tests/evolve/test_model_knee.py``). An
+    evolved TA near 1 is therefore no finding, and it lowers the quadriceps' share of the summed
+    activation; compare patterns over the knee muscles (drop TA) when this matters.
     """
     X = np.array(activations, dtype=float)
     peak = X.max(axis=-1, keepdims=True)
@@ -115,6 +122,14 @@ def reachable_torque_range(torque_function: KneeTorqueFunction, angle_deg: float
     flexors = (gain < 0).astype(float)
     lo, hi = np.asarray(torque_function.muscle_torque(angle_deg, np.vstack([flexors, extensors])), dtype=float)
     return float(lo), float(hi)
+
+
+def check_search_size(generations, population) -> None:
+    """:class:`InputError` (``--generations`` / ``--population``) unless at least 1 and 2."""
+    if int(generations) < 1:
+        raise InputError("--generations", f"must be at least 1, got {generations}")
+    if int(population) < 2:
+        raise InputError("--population", f"must be at least 2, got {population}")
 
 
 def paper_fitness(resting_angle_deg, target_angle_deg) -> np.ndarray:
@@ -247,36 +262,24 @@ class StaticRestingAngle:
         bracket_lo = np.full(n, np.nan)
         bracket_hi = np.full(n, np.nan)
 
-        extending = net_start > 0
-        if extending.any():
-            below = np.flatnonzero(grid < start)[::-1]  # grid angles met while extending, nearest first
-            resting[extending] = lo
-            if below.size:
-                values = net_grid[below][:, extending]  # (k, m)
-                hit = values <= 0
-                found = hit.any(axis=0)
-                first = np.argmax(hit, axis=0)
-                idx = np.flatnonzero(extending)
-                for col, (ok, k) in enumerate(zip(found, first)):
-                    if ok:
-                        i = idx[col]
-                        bracket_lo[i] = grid[below[k]]
-                        bracket_hi[i] = grid[below[k - 1]] if k > 0 else start
-        flexing = net_start < 0
-        if flexing.any():
-            above = np.flatnonzero(grid > start)
-            resting[flexing] = hi
-            if above.size:
-                values = net_grid[above][:, flexing]
-                hit = values >= 0
-                found = hit.any(axis=0)
-                first = np.argmax(hit, axis=0)
-                idx = np.flatnonzero(flexing)
-                for col, (ok, k) in enumerate(zip(found, first)):
-                    if ok:
-                        i = idx[col]
-                        bracket_hi[i] = grid[above[k]]
-                        bracket_lo[i] = grid[above[k - 1]] if k > 0 else start
+        for moving, order, end in ((net_start > 0, np.flatnonzero(grid < start)[::-1], lo),
+                                   (net_start < 0, np.flatnonzero(grid > start), hi)):
+            # grid angles met in the direction of motion, nearest first: the knee stops at the first
+            # where the net torque has turned against the motion, else at the end of the range
+            if not moving.any():
+                continue
+            resting[moving] = end
+            if not order.size:
+                continue
+            along_motion = net_grid[order][:, moving] * np.sign(net_start[moving])  # (k, m), > 0: keeps moving
+            hit = along_motion <= 0
+            found = hit.any(axis=0)
+            first = np.argmax(hit, axis=0)
+            for i, ok, k in zip(np.flatnonzero(moving), found, first):
+                if ok:
+                    far = grid[order[k]]
+                    near = grid[order[k - 1]] if k > 0 else start
+                    bracket_lo[i], bracket_hi[i] = min(near, far), max(near, far)
         todo = np.flatnonzero(np.isfinite(bracket_lo))
         if todo.size:
             resting[todo] = self._refine(A[todo], bracket_lo[todo].copy(), bracket_hi[todo].copy(), counter_torque_nm)
@@ -340,9 +343,21 @@ class RestingAngleObjective:
     tie-break term is documented because it departs from the paper: every pattern whose knee runs
     to the same end of the range has the same angle fitness (a plateau, common where the torque
     balance is unstable, e.g. past the peak of the torque-angle curve), and the small residual-torque
-    term orders them by how far they are from balancing at the target angle. With the default
-    1e-6 it is below the fitness difference of 0.01 degree, so it only breaks ties. Set 0 for the
-    paper's fitness alone.
+    term orders them by how far they are from balancing at the target angle. It can reverse the
+    order of two patterns only when their paper fitness differs by less than ``tie_break`` times
+    the difference of their relative torque residuals: with the default 1e-6 and residuals of
+    order one, fitness differences below about 1e-6, i.e. resting angles within about 0.08 deg of
+    the target (1 - cos 0.08 deg = 1e-6) or within about 1e-4 deg of each other 30 deg away from
+    it. So it only breaks (near-)ties. Set 0 for the paper's fitness alone.
+
+    Where the balance is unstable (the model's maximal extension torque peaks near 30 deg, so
+    from about 35 deg on for quadriceps-dominated patterns), even a pattern matching the target
+    torque exactly rests elsewhere under the constant counter torque: the knee extends to the
+    stable root on the other side of the torque peak or flexes to the end of the range, and the
+    best paper fitness stays below 1 (e.g. about 0.78 at 60 deg, the knee settling near 21 deg).
+    The GA still ends within a fraction of a percent of the target torque, because the nearer a
+    pattern's torque is to balancing at the target angle the nearer that other root lies; judge
+    such runs by ``torque_error`` (``EvolveResult.info["equilibrium_stable"]`` flags them).
 
     Parameters
     ----------

@@ -53,6 +53,7 @@ def evolve_activations(
     seed: int = 1,
     max_gene: bool = True,
     n_samples: int = 500,
+    ga_operators: dict | None = None,
 ) -> EvolveResult:
     """Find activation patterns reproducing a knee torque at a knee angle.
 
@@ -81,6 +82,9 @@ def evolve_activations(
         The paper's rule that every pattern's largest activation is 1 (ga, cmaes).
     n_samples : int, default=500
         Size of the solution-space sample (space).
+    ga_operators : dict, optional
+        pymoo operators for the GA: ``{"crossover": ..., "mutation": ..., "selection": ...}``
+        (any subset; defaults SBX, polynomial mutation, binary tournament).
 
     Returns
     -------
@@ -101,7 +105,11 @@ def evolve_activations(
     if solver == "ga":
         from synergysim.evolve.ga import run_ga
 
-        result = run_ga(objective, generations=generations, population=population, seed=seed)
+        operators = dict(ga_operators or {})
+        unknown = set(operators) - {"crossover", "mutation", "selection"}
+        if unknown:
+            raise InputError("ga_operators", f"unknown operator(s) {', '.join(sorted(unknown))}; allowed: crossover, mutation, selection")
+        result = run_ga(objective, generations=generations, population=population, seed=seed, **operators)
     elif solver == "cmaes":
         from synergysim.evolve.cmaes import run_cmaes
 

@@ -240,6 +240,55 @@ def make_aux(name, data, rate_hz, unit) -> AuxSignal:
     return AuxSignal(name=name, data=np.asarray(data, dtype=float), rate_hz=float(rate_hz), unit=unit)
 
 
+def convert_channels(roles, emg_roles, channel, *, source, unit=None, torque_nm_per_unit=None,
+                     force_n_per_unit=None, knee_angle_convention="flexion", length=None):
+    """The EMG rows in volts and the aux signals of a file's resolved channels.
+
+    Parameters
+    ----------
+    roles : list of ChannelRole
+        Every channel (:func:`resolve_channels`).
+    emg_roles : list of ChannelRole
+        The channels that are EMG (muscles, and unknown voltage channels the reader keeps as EMG).
+    channel : callable
+        ``channel(index) -> (label, data, rate_hz, unit in the file)`` for a channel index.
+    unit : str, optional
+        EMG unit overriding the file's (the ``unit`` option).
+    torque_nm_per_unit, force_n_per_unit : float, optional
+        Calibrations of the torque / force channels (N·m or N per file unit).
+    knee_angle_convention : str, default="flexion"
+        See :func:`aux_to_convention`.
+    length : int, optional
+        Samples kept of each EMG row (the shortest EMG channel).
+
+    Returns
+    -------
+    rows (list of 1-D arrays, volts), aux (dict name -> AuxSignal in degrees of flexion / N·m / N;
+    unknown channels kept as they are), notes (dict of assumed units, for ``metadata['assumed_units']``).
+    """
+    rows = []
+    for role in emg_roles:
+        label, data, _, file_unit = channel(role.index)
+        scale = volts_per_unit_option(unit) if unit is not None else volts_per_unit(file_unit, source=source,
+                                                                                     channel=label)
+        rows.append(np.asarray(data if length is None else data[:length], dtype=float) * scale)
+    aux, notes = {}, {}
+    calibration = {"torque": torque_nm_per_unit, "force": force_n_per_unit}
+    for role in roles:
+        if role.kind == "aux":
+            label, data, rate, file_unit = channel(role.index)
+            converted, aux_unit = aux_to_convention(role.name, data, file_unit, source=source, label=label,
+                                                    notes=notes, scale=calibration.get(role.name),
+                                                    knee_angle_convention=knee_angle_convention)
+            if role.name in aux:
+                raise InputError(source, f"two channels are {role.name}; drop one with a mapping")
+            aux[role.name] = make_aux(role.name, converted, rate, aux_unit)
+        elif role.kind == "unknown" and role not in emg_roles:
+            label, data, rate, file_unit = channel(role.index)
+            aux[role.name] = make_aux(role.name, data, rate, file_unit)
+    return rows, aux, notes
+
+
 def finish_recording(*, emg, rate_hz, muscles, source, fmt, aux=None, events=None, metadata=None,
                      required_muscles=None, subject=None, knee_angle_deg=None, position=None) -> Recording:
     """Build the Recording (which checks shape, rate >= 900 Hz, finiteness) and required muscles."""

@@ -12,10 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from synergysim.errors import InputError
-from synergysim.io._common import (
-    aux_to_convention, check_file, finish_recording, is_voltage_unit, make_aux, resolve_channels,
-    volts_per_unit, volts_per_unit_option,
-)
+from synergysim.io._common import check_file, convert_channels, finish_recording, is_voltage_unit, resolve_channels
 from synergysim.recording import Event
 
 FORMAT = "c3d"
@@ -115,22 +112,10 @@ def read_c3d(path, *, mapping=None, unit=None, unknown_channels="error", require
     roles = resolve_channels(labels, source=path, mapping=mapping, unknown_channels=unknown_channels)
     emg_roles = [r for r in roles
                  if r.kind == "emg" or (r.kind == "unknown" and is_voltage_unit(unit or units[r.index]))]
-    rows = []
-    for role in emg_roles:
-        scale = volts_per_unit_option(unit) if unit is not None else volts_per_unit(
-            units[role.index], source=path, channel=role.label)
-        rows.append(data[role.index] * scale)
-
-    aux, notes = {}, {}
-    calibration = {"torque": torque_nm_per_unit, "force": force_n_per_unit}
-    for role in roles:
-        if role.kind == "aux":
-            converted, aux_unit = aux_to_convention(
-                role.name, data[role.index], units[role.index], source=path, label=role.label, notes=notes,
-                scale=calibration.get(role.name), knee_angle_convention=knee_angle_convention)
-            aux[role.name] = make_aux(role.name, converted, rate, aux_unit)
-        elif role.kind == "unknown" and role not in emg_roles:
-            aux[role.name] = make_aux(role.name, data[role.index], rate, units[role.index])
+    rows, aux, notes = convert_channels(
+        roles, emg_roles, lambda i: (labels[i], data[i], rate, units[i]), source=path, unit=unit,
+        torque_nm_per_unit=torque_nm_per_unit, force_n_per_unit=force_n_per_unit,
+        knee_angle_convention=knee_angle_convention)
 
     events = []
     times = _value(parameters, "EVENT", "TIMES")

@@ -11,10 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from synergysim.errors import InputError
-from synergysim.io._common import (
-    aux_to_convention, check_file, finish_recording, is_voltage_unit, make_aux, resolve_channels,
-    volts_per_unit, volts_per_unit_option,
-)
+from synergysim.io._common import check_file, convert_channels, finish_recording, is_voltage_unit, resolve_channels
 from synergysim.recording import Event
 
 FORMAT = "edf"
@@ -111,22 +108,10 @@ def read_edf(path, *, mapping=None, unit=None, unknown_channels="error", require
         raise InputError(path, "the EMG signals have different sample rates: " + ", ".join(
             f"{labels[r.index]} {rates[r.index]:g} Hz" for r in emg_roles))
     length = min(len(signals[r.index]) for r in emg_roles)
-    rows = []
-    for role in emg_roles:
-        scale = volts_per_unit_option(unit) if unit is not None else volts_per_unit(
-            units[role.index], source=path, channel=role.label)
-        rows.append(signals[role.index][:length] * scale)
-
-    aux, notes = {}, {}
-    calibration = {"torque": torque_nm_per_unit, "force": force_n_per_unit}
-    for role in roles:
-        if role.kind == "aux":
-            converted, aux_unit = aux_to_convention(
-                role.name, signals[role.index], units[role.index], source=path, label=role.label, notes=notes,
-                scale=calibration.get(role.name), knee_angle_convention=knee_angle_convention)
-            aux[role.name] = make_aux(role.name, converted, rates[role.index], aux_unit)
-        elif role.kind == "unknown" and role not in emg_roles:
-            aux[role.name] = make_aux(role.name, signals[role.index], rates[role.index], units[role.index])
+    rows, aux, notes = convert_channels(
+        roles, emg_roles, lambda i: (labels[i], signals[i], rates[i], units[i]), source=path, unit=unit,
+        torque_nm_per_unit=torque_nm_per_unit, force_n_per_unit=force_n_per_unit,
+        knee_angle_convention=knee_angle_convention, length=length)
 
     events = [Event(name=str(text).strip() or "annotation", time_s=float(onset)) for onset, text in zip(onsets, texts)]
     metadata = {

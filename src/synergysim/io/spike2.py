@@ -29,10 +29,7 @@ import warnings
 import numpy as np
 
 from synergysim.errors import InputError
-from synergysim.io._common import (
-    aux_to_convention, check_file, finish_recording, is_voltage_unit, make_aux, resolve_channels,
-    volts_per_unit, volts_per_unit_option,
-)
+from synergysim.io._common import check_file, convert_channels, finish_recording, is_voltage_unit, resolve_channels
 from synergysim.recording import Event
 
 FORMAT = "spike2"
@@ -125,27 +122,10 @@ def read_spike2(path, *, mapping=None, unit=None, unknown_channels="error", requ
         raise InputError(path, "the EMG channels have different sampling rates: " + ", ".join(
             f"{channels[r.index][0]} {channels[r.index][3]:g} Hz" for r in emg_roles))
     n = min(len(channels[r.index][2]) for r in emg_roles)
-    rows = []
-    for role in emg_roles:
-        label, _, data, _, raw_unit = channels[role.index]
-        scale = (volts_per_unit_option(unit) if unit is not None
-                 else volts_per_unit(raw_unit, source=path, channel=label))
-        rows.append(data[:n] * scale)
-
-    aux, notes = {}, {}
-    calibration = {"torque": torque_nm_per_unit, "force": force_n_per_unit}
-    for role in roles:
-        if role.kind == "aux":
-            label, _, data, rate, raw_unit = channels[role.index]
-            converted, aux_unit = aux_to_convention(role.name, data, raw_unit, source=path, label=label, notes=notes,
-                                                    scale=calibration.get(role.name),
-                                                    knee_angle_convention=knee_angle_convention)
-            if role.name in aux:
-                raise InputError(path, f"two channels are {role.name}; drop one with a mapping")
-            aux[role.name] = make_aux(role.name, converted, rate, aux_unit)
-        elif role.kind == "unknown" and role not in emg_roles:
-            label, _, data, rate, raw_unit = channels[role.index]
-            aux[role.name] = make_aux(role.name, data, rate, raw_unit)
+    rows, aux, notes = convert_channels(
+        roles, emg_roles, lambda i: (channels[i][0], channels[i][2], channels[i][3], channels[i][4]), source=path,
+        unit=unit, torque_nm_per_unit=torque_nm_per_unit, force_n_per_unit=force_n_per_unit,
+        knee_angle_convention=knee_angle_convention, length=n)
 
     events, event_channels = [], []
     for event_array in segment.events:

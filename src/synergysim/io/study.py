@@ -124,14 +124,7 @@ def read_study(folder, *, on_error: str = "record", **options) -> Study:
     for path in files:
         try:
             condition = condition_of(path, root)
-            recording = read(path, **options)
-        except InputError as error:
-            if on_error == "raise":
-                raise
-            failures.append((str(path), error.reason))
-            continue
-        try:
-            recordings.append(replace(recording, **condition))  # re-validates (e.g. the angle)
+            recordings.append(replace(read(path, **options), **condition))  # re-validates (e.g. the angle)
         except InputError as error:
             if on_error == "raise":
                 raise

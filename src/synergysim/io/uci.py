@@ -29,10 +29,8 @@ import re
 import numpy as np
 
 from synergysim.errors import InputError
-from synergysim.io._common import (
-    aux_to_convention, check_file, finish_recording, is_voltage_unit, make_aux, resolve_channels, volts_per_unit,
-    volts_per_unit_option,
-)
+from synergysim.io._common import check_file, convert_channels, finish_recording, is_voltage_unit, resolve_channels
+from synergysim.io._table import _is_number
 
 FORMAT = "uci"
 #: Sampling rate of the dataset (UCI "EMG dataset in Lower Limb" description: DataLOG at 1000 Hz).
@@ -150,20 +148,10 @@ def read_uci(path, *, mapping=None, rate_hz=None, unit=None, unknown_channels="e
     if len(emg_counts) > 1:
         raise InputError(path, f"the EMG channels have different lengths ({sorted(emg_counts)})")
     emg_units = {channels[r.index]["unit"] for r in emg_roles}
-    if unit is not None:
-        scales = [volts_per_unit_option(unit)] * len(emg_roles)
-    else:
-        scales = [volts_per_unit(channels[r.index]["unit"], source=path, channel=r.label) for r in emg_roles]
-    emg = np.vstack([columns[r.index] * s for r, s in zip(emg_roles, scales)])
-
-    aux, notes = {}, {}
-    for role in (r for r in roles if r.kind == "unknown" and r not in emg_roles):
-        aux[role.name] = make_aux(role.name, columns[role.index], rate, channels[role.index]["unit"])
-    for role in (r for r in roles if r.kind == "aux"):
-        data, aux_unit = aux_to_convention(role.name, columns[role.index], channels[role.index]["unit"],
-                                           source=path, label=role.label, notes=notes,
-                                           knee_angle_convention=knee_angle_convention)
-        aux[role.name] = make_aux(role.name, data, rate, aux_unit)
+    rows, aux, notes = convert_channels(
+        roles, emg_roles, lambda i: (labels[i], columns[i], rate, channels[i]["unit"]), source=path, unit=unit,
+        knee_angle_convention=knee_angle_convention)
+    emg = np.vstack(rows)
 
     condition = {}
     metadata = {
@@ -188,10 +176,3 @@ def read_uci(path, *, mapping=None, rate_hz=None, unit=None, unknown_channels="e
         metadata=metadata, required_muscles=required_muscles, **condition,
     )
 
-
-def _is_number(text) -> bool:
-    try:
-        float(text)
-    except ValueError:
-        return False
-    return True

@@ -117,9 +117,12 @@ def build_osim_model(
         gait2392's knee (tibia translations follow the angle; Yamaguchi & Zajac 1989) or a pin at
         the tibia's position in full extension.
     mass_kg, thigh_length_m, shank_length_m : float, optional
-        Scale segment masses (and inertias) to a body mass, and the femur / tibia to a hip-knee and
-        knee-ankle distance; muscle fibre and tendon slack lengths follow the path-length change
-        (OpenSim's ``Model.scale``).
+        Scale to a subject; see :func:`_scale` for exactly what changes. ``mass_kg`` multiplies
+        every segment's mass and inertia by ``mass_kg / reference_body_mass_kg``; the lengths scale
+        the femur and the tibia (with everything attached to them) uniformly so the hip-knee and
+        knee-ankle joint-centre distances at full extension become the given ones (m).
+        Maximal isometric forces are not scaled (nor are they by OpenSim's Scale Tool): scale
+        them in a parameter table if the subject's strength is known.
     """
     osim = opensim_module()
     info = table["model"]
@@ -278,17 +281,35 @@ def _connect_knee(osim, point, kind, model, coordinate_name):
             moving.updSocket(f"{axis}_coordinate").setConnecteePath(path)
 
 
+def _joint_centre_distances(osim, model, state):
+    """Hip-knee and knee-ankle joint-centre distances (m) of ``model`` with the knee straight."""
+    model.getCoordinateSet().get(KNEE_COORDINATE).setValue(state, 0.0)
+    model.realizePosition(state)
+    bodies = model.getBodySet()
+    centre = {name: np.array(bodies.get(name).getPositionInGround(state).to_numpy())
+              for name in ("femur_r", "tibia_r", "talus_r")}
+    return (float(np.linalg.norm(centre["tibia_r"] - centre["femur_r"])),
+            float(np.linalg.norm(centre["talus_r"] - centre["tibia_r"])))
+
+
 def _scale(osim, model, info, thigh_length_m, shank_length_m):
-    """Scale femur and tibia lengths with OpenSim's own scaling (muscle lengths follow)."""
+    """Scale the femur and the tibia to the given joint-centre distances (m), OpenSim's way.
+
+    The built model's own hip-knee and knee-ankle distances at 0 deg of flexion are measured and
+    each body gets one uniform factor (x, y, z alike) ``wanted / measured``; ``Model.scale`` (as
+    the Scale Tool does, masses preserved) then scales with that factor the body's mass centre,
+    its inertia (x factor squared), the joint frames on it, gait2392's knee translation splines,
+    every muscle path point on it (fixed, conditional and moving), and each muscle's optimal fibre
+    and tendon slack lengths by the ratio of its new to its old muscle-tendon length. Masses
+    (already set by the mass ratio) and maximal isometric forces are left as they are.
+    """
     state = model.initSystem()
+    thigh_now, shank_now = _joint_centre_distances(osim, model, state)
     scale_set = osim.ScaleSet()
-    for body, length, reference in (
-        ("femur_r", thigh_length_m, info["reference_thigh_length_m"]),
-        ("tibia_r", shank_length_m, info["reference_shank_length_m"]),
-    ):
+    for body, length, measured in (("femur_r", thigh_length_m, thigh_now), ("tibia_r", shank_length_m, shank_now)):
         if length is None:
             continue
-        factor = float(length) / float(reference)
+        factor = float(length) / measured
         scale = osim.Scale()
         scale.setSegmentName(body)
         scale.setScaleFactors(osim.Vec3(factor))

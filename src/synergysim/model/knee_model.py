@@ -223,8 +223,12 @@ def build_knee_model(*, hip_flexion_deg: float = 0.0, ankle_deg: float = 0.0, ma
     ankle_deg : float, default=0
         Held ankle angle, degrees (0 = neutral, positive = dorsiflexion as in gait2392).
     mass_kg, thigh_length_m, shank_length_m : float, optional
-        Scale to a subject (body mass; hip-knee and knee-ankle joint-centre distances, m).
-        Defaults: gait2392's 75.16 kg, 0.397 m, 0.43 m.
+        Scale to a subject (body mass; hip-knee and knee-ankle joint-centre distances at full
+        extension, m). Defaults: gait2392's 75.16 kg, 0.396 m, 0.43 m. Mass scales every
+        segment's mass and inertia; the lengths scale femur and tibia uniformly with their joint
+        frames, knee translations, mass centres, inertias and muscle path points, and each
+        muscle's optimal fibre and tendon slack lengths with its path; maximal isometric forces
+        are not scaled (as in OpenSim's Scale Tool).
     knee_joint : {"gait2392", "pin"}, default="gait2392"
         gait2392's knee (tibia translations follow the angle) or a plain pin.
     parameters : path, optional
