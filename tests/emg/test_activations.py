@@ -105,6 +105,10 @@ def test_given_trials_replace_localisation(study_and_truth):
     assert result.table["start_s"].unique().tolist() == [t.start_s for t in given]
     with pytest.raises(InputError, match="outside"):
         compute_activations([recording], trials=trials_from_table([(500.0, 505.0)]))
+    for method in ("paper", "standard"):  # a trial of 2 samples has no spectrum and no RMS
+        with pytest.raises(InputError, match="trial 1 .* holds 2 samples") as error:
+            compute_activations([recording], method=method, trials=trials_from_table([(1.0, 1.001)]))
+        assert error.value.source == str(recording.source)
 
 
 def test_per_trial_scaling_is_an_option_and_hides_submaximal_trials(study_and_truth):

@@ -143,6 +143,7 @@ def _one_line_error(done, *names):
     (["synergies", "{dir}", "--trials", "abc"], ["--trials", "abc"]),
     (["activations", "{file}", "--cutoff", "5"], ["--cutoff"]),
     (["trials", "{file}", "--no-such-option"], ["--no-such-option"]),
+    (["activations", "{file}", "--event", "Trig"], ["--duration", "--event-end"]),
 ])
 def test_bad_options_are_one_line_and_exit_code_2(study_dir, args, names, run):
     out, truth = study_dir
@@ -200,6 +201,11 @@ def test_spike2_trials_and_activations_with_a_channel_map(spike2_dir, run):
     assert max(r["activation"] for r in rows if r["muscle"] == "RF") == pytest.approx(1.0)  # the RF reference
     assert 20 < document["cutoff_hz"] < 450
 
+    done = run("synergies", path, "--map", mapping, "--trials", "auto", "--json")  # a file without a subject
+    assert done.returncode == 0, done.stderr
+    (group,) = json.loads(done.stdout)["groups"]
+    assert group["group"] == "(no subject)" and group["muscles"] == ["VL", "RF"]
+
     _one_line_error(run("trials", path), str(path), "prox_EMG", "--map")  # without the map: what to do
 
 
@@ -216,3 +222,42 @@ def test_a_study_file_that_cannot_be_read_is_reported_not_dropped_silently(tmp_p
     assert any(str(broken) in note and "header but no data rows" in note for note in document["notes"])
     text = run("activations", out, "--trials", "3")
     assert text.returncode == 0 and f"note: {broken}: not read" in text.stdout
+
+
+def _write_leeds(path, recording):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    header = ",".join(f'"{name}"' for name in ("Times", *recording.muscles))
+    np.savetxt(path, np.column_stack([recording.times(), recording.emg.T]), delimiter=",", fmt="%.7g",
+               header=header, comments="")
+
+
+def test_synergies_of_the_envelopes_recover_two_planted_muscle_groups(tmp_path, run, make_emg):
+    """Quadriceps alone contract at 0 deg and the posterior muscles alone at 60 deg: the envelopes
+    hold exactly these two synergies."""
+    from synergysim.recording import CANONICAL_MUSCLES
+
+    groups = {0: ("RF", "VL", "VM"), 60: ("ST", "BF", "MG", "TA")}
+    for seed, (angle, active) in enumerate(groups.items()):
+        levels = {m: (0.9 if m in active else 0.0) for m in CANONICAL_MUSCLES}
+        recording, _ = make_emg(n_trials=2, lead_s=2.0, activations=levels, line_uv=2.0, seed=seed,
+                                      knee_angle_deg=angle)
+        _write_leeds(tmp_path / "Supine" / f"{angle}deg" / "p1" / f"p1_{angle}deg.csv", recording)
+    done = run("synergies", tmp_path, "--trials", "2", "--method", "standard", "--of", "envelopes", "--json")
+    assert done.returncode == 0, done.stderr
+    (group,) = json.loads(done.stdout)["groups"]
+    assert group["n_synergies"] == 2 and group["vaf"] >= 0.9
+    planted = np.array([[m in active for m in group["muscles"]] for active in groups.values()], float)
+    similarity = (planted / np.linalg.norm(planted, axis=1, keepdims=True)) @ np.array(group["weights"]).T
+    assert max(similarity[0, 0] + similarity[1, 1], similarity[0, 1] + similarity[1, 0]) / 2 >= 0.95
+    # by condition: one synergy per angle, each on its own muscle group, and the two are unlike
+    done = run("synergies", tmp_path, "--trials", "2", "--method", "standard", "--of", "envelopes", "--by", "angle",
+               "--json")
+    assert done.returncode == 0, done.stderr
+    document = json.loads(done.stdout)
+    assert [g["group"] for g in document["groups"]] == ["0deg", "60deg"]
+    for group, row in zip(document["groups"], planted):
+        assert group["n_synergies"] == 1
+        weights = np.array(group["weights"][0])
+        assert weights @ row / np.linalg.norm(row) >= 0.95
+    (pair,) = document["similarity"]
+    assert pair["mean_similarity"] < 0.3

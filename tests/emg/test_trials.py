@@ -109,6 +109,16 @@ def test_trials_from_events_and_table(tmp_path):
     with pytest.raises(InputError, match="start_s") as error:
         trials_from_table(bad)
     assert error.value.source == str(bad)
+    broken = tmp_path / "broken.csv"
+    broken.write_text("start_s,end_s,centre_s\n1,2,\nabc,5,4\n")
+    with pytest.raises(InputError, match="start_s .*'abc' \\(row 2\\)") as error:
+        trials_from_table(broken)
+    assert error.value.source == str(broken)
+    broken.write_text("start_s,end_s\n1,\n")
+    with pytest.raises(InputError, match="end_s"):
+        trials_from_table(broken)
+    broken.write_text("start_s,end_s,centre_s\n1,3,\n")  # an empty centre is the middle
+    assert trials_from_table(broken)[0].centre_s == 2.0
 
 
 def test_recording_with_a_subset_of_muscles(make_emg):

@@ -84,3 +84,18 @@ def test_killed_run_resumes_without_redoing_finished_units(small_study, test_con
     assert set(units["recording"]) == set(units["activations"]) == {"cached"}
     assert set(units["trial"]) == {"computed"} and len(units["trial"]["computed"]) == 12
     assert read_tables(out)["torques"].equals(read_tables(serial_run[1])["torques"])
+
+    # a changed input file redoes its recording and the study-level activations; trials whose
+    # activations did not change (a blank line added: same samples) are reused
+    edited = "Supine/60deg/p1/p1_60deg.csv"
+    with open(study / edited, "a") as stream:
+        stream.write("\n")
+    try:
+        rerun = _run(study, "--out", out, "--config", changed, "--resume")
+    finally:
+        (study / edited).write_bytes((study / edited).read_bytes()[:-1])
+    assert rerun.returncode == 0, rerun.stderr
+    units = _units(rerun.stderr)
+    assert units["recording"] == {"computed": {edited}, "cached": before["recording"]["computed"] - {edited}}
+    assert units["activations"] == {"computed": {"study"}}
+    assert set(units["trial"]) == {"cached"}

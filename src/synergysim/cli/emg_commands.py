@@ -95,8 +95,14 @@ def _given_trials(recordings, times, event, event_end, duration):
         if "recording" not in table.columns and len(ids) > 1:
             raise InputError(times, "a study needs a 'recording' column saying which file each trial is in")
         return {rid: trials_from_table(table, recording=rid, source=times) for rid in ids}
-    return {rid: trials_from_events(r, name=event, end_name=event_end, duration_s=duration)
-            for rid, r in zip(ids, recordings)}
+    try:
+        return {rid: trials_from_events(r, name=event, end_name=event_end, duration_s=duration)
+                for rid, r in zip(ids, recordings)}
+    except InputError as error:
+        if error.source == "duration_s":
+            raise InputError("--duration", "give --duration (seconds) or --event-end to say where each trial "
+                             "ends") from None
+        raise
 
 
 @click.command("activations")
@@ -157,12 +163,18 @@ def activations_command(file_or_study, n_trials, method, cutoff_hz, times, event
 @_method_option("Activation pipeline.")
 @click.option("--vaf", "vaf_threshold", type=float, default=0.9, show_default=True,
               help="Smallest variance accounted for (0-1).")
-@click.option("--by", type=click.Choice(["subject", "all"]), default="subject", show_default=True,
-              help="One synergy set per subject (and their similarity), or one for all trials.")
+@click.option("--by", type=click.Choice(["subject", "angle", "all"]), default="subject", show_default=True,
+              help="One synergy set per subject or per knee angle (and their similarity), or one for all trials.")
+@click.option("--of", "data", type=click.Choice(["activations", "envelopes"]), default="activations",
+              show_default=True,
+              help="Factorise the activation table (trials x muscles) or the linear envelopes inside the trials "
+                   "(time x muscles, each muscle scaled to its maximum over the subject's trials).")
 @_json_option
 @read_options
-def synergies_command(study, n_trials, method, vaf_threshold, by, as_json, **reading):
-    """Muscle synergies (NMF of the trial activations) of a study, chosen by VAF."""
+def synergies_command(study, n_trials, method, vaf_threshold, by, data, as_json, **reading):
+    """Muscle synergies (NMF of the trial activations or of the envelopes) of a study, chosen by VAF."""
+    import pandas as pd
+
     from synergysim.emg.activations import compute_activations
     from synergysim.emg.analysis import activation_matrix
     from synergysim.synergies import extract_synergies, synergy_similarity
@@ -170,22 +182,24 @@ def synergies_command(study, n_trials, method, vaf_threshold, by, as_json, **rea
     if not 0 < vaf_threshold <= 1:
         raise InputError("--vaf", f"must lie in (0, 1], got {vaf_threshold}")
     n_trials = parse_trials(n_trials)
-    result = compute_activations(_load(study, reading), method=method, n_trials=n_trials)
+    recordings = _load(study, reading)
+    result = compute_activations(recordings, method=method, n_trials=n_trials)
     table = result.table.dropna(subset=["activation"])
     if table.empty:
         raise InputError(study, "no trial with usable activations")
-    groups = {"all": table} if by == "all" else {str(s): g for s, g in table.groupby(table["subject"].astype(str))}
-    found = {}
-    for name, part in groups.items():
-        matrix = activation_matrix(part)
-        if len(matrix) < 2:
-            continue
-        found[name] = extract_synergies(matrix, vaf_threshold=vaf_threshold)
+    if data == "envelopes":
+        matrices = _envelope_matrices(list(recordings), result.trials, by=by, source=study)
+    else:
+        labels = [_group_label(s, a, by=by) for s, a in zip(table["subject"], table["knee_angle_deg"])]
+        groups = {label: part for label, part in table.groupby(pd.Series(labels, index=table.index), sort=False)}
+        matrices = {name: activation_matrix(part) for name, part in groups.items()}
+    found = {name: extract_synergies(matrix, vaf_threshold=vaf_threshold)
+             for name, matrix in matrices.items() if len(matrix) >= 2}
     if not found:
         raise InputError(study, "too few trials for synergies (need at least 2 per group)")
     similarity = synergy_similarity(found) if len(found) > 1 else None
     document = {
-        "method": method, "vaf_threshold": vaf_threshold,
+        "method": method, "of": data, "vaf_threshold": vaf_threshold,
         "groups": [{"group": name, "n_synergies": r.n_synergies, "vaf": r.vaf, "muscles": r.muscles,
                     "weights": r.weights.tolist(), "vaf_per_muscle": r.vaf_per_muscle.tolist(),
                     "vaf_by_rank": r.vaf_by_rank.to_dict(orient="records")} for name, r in found.items()],
@@ -200,6 +214,48 @@ def synergies_command(study, n_trials, method, vaf_threshold, by, as_json, **rea
     if similarity is not None:
         click.echo("similarity (mean cosine after optimal matching):")
         click.echo(similarity.round(3).to_string(index=False))
+
+
+def _group_label(subject, knee_angle_deg, *, by: str) -> str:
+    """The synergy group of a trial: its subject, its knee angle (``60deg``) or ``all``; trials
+    whose recording names no subject (or angle) form one group."""
+    def missing(value):
+        return value is None or value != value  # None or NaN
+
+    if by == "all":
+        return "all"
+    if by == "angle":
+        return "(no angle)" if missing(knee_angle_deg) else f"{float(knee_angle_deg):g}deg"
+    return "(no subject)" if missing(subject) else str(subject)
+
+
+def _envelope_matrices(recordings, trials, *, by, source):
+    """group -> (time x muscles) linear envelopes inside the trials, each muscle divided by its
+    maximum over all the subject's trials (one reference per subject, never per trial or per group,
+    so a muscle silent in one condition stays silent there)."""
+    import pandas as pd
+
+    from synergysim.emg.activations import recording_id
+    from synergysim.emg.analysis import envelope_matrix
+
+    envelopes = []  # (subject label, group, envelope matrix)
+    for index, recording in enumerate(recordings):
+        found = trials.get(recording_id(recording, index))
+        if found:
+            envelopes.append((_group_label(recording.subject, None, by="subject"),
+                              _group_label(recording.subject, recording.knee_angle_deg, by=by),
+                              envelope_matrix(recording, trials=found, normalise=False)))
+    muscles = list(envelopes[0][2].columns) if envelopes else []
+    if any(list(matrix.columns) != muscles for _, _, matrix in envelopes):
+        raise InputError(source, "the recordings do not hold the same muscles; their envelopes cannot be "
+                         "factorised together")
+    peaks = {subject: pd.concat([m for s, _, m in envelopes if s == subject]).max(axis=0)
+             for subject in dict.fromkeys(s for s, _, _ in envelopes)}
+    parts: dict[str, list] = {}
+    for subject, group, matrix in envelopes:
+        peak = peaks[subject]
+        parts.setdefault(group, []).append(matrix / peak.where(peak > 0, 1.0))
+    return {group: pd.concat(frames, ignore_index=True) for group, frames in parts.items()}
 
 
 def register(group) -> None:

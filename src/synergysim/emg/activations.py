@@ -27,6 +27,8 @@ from synergysim.emg.trials import PAPER_N_TRIALS, Localisation, Trial, locate_re
 from synergysim.errors import InputError, check_option
 
 METHODS = ("paper", "standard")
+#: Fewest samples a trial may hold (for its spectrum or its RMS).
+MIN_TRIAL_SAMPLES = 8
 
 #: Columns of :attr:`ActivationResult.table`, in order.
 TABLE_COLUMNS = ["recording", "subject", "knee_angle_deg", "position", "trial", "start_s", "end_s", "centre_s",
@@ -181,6 +183,7 @@ def compute_activations(
     if reference_muscle == "default":
         reference_muscle = "RF" if method == "paper" else None
     unread = list(getattr(recordings, "failures", None) or [])  # a Study's files that could not be read
+    study_root = recordings
     recordings = _as_recordings(recordings)
     if not recordings:
         raise InputError("recordings", "no recordings to analyse")
@@ -217,6 +220,11 @@ def compute_activations(
                 if trial.start_s >= recording.duration_s or trial.end_s <= 0:
                     raise InputError(rid, f"given trial {trial.index} ({trial.start_s:g}-{trial.end_s:g} s) lies outside the "
                                           f"{recording.duration_s:g} s recording")
+                first, last = _trial_samples(trial, recording.rate_hz, recording.n_samples)
+                if last - first < MIN_TRIAL_SAMPLES:
+                    raise InputError(rid, f"given trial {trial.index} ({trial.start_s:g}-{trial.end_s:g} s) holds "
+                                          f"{last - first} samples, fewer than the {MIN_TRIAL_SAMPLES} a spectrum or "
+                                          "an RMS needs")
         else:
             good = [m for m in used if flag_of[m] != "flat"]
             if not good:
@@ -243,12 +251,13 @@ def compute_activations(
             for trial in rec_trials:
                 first, last = _trial_samples(trial, recording.rate_hz, recording.n_samples)
                 for row, muscle in enumerate(used):
-                    if flag_of[muscle] != "flat" and last - first >= 8:
+                    if flag_of[muscle] != "flat" and last - first >= MIN_TRIAL_SAMPLES:
                         segments.append(emg[row, first:last])
                         rates.append(recording.rate_hz)
         if cutoff_hz is None:
             if not segments:
-                raise InputError("recordings", "no trial was found in any recording, so no cut-off frequency can be computed")
+                where = work[0][0] if len(work) == 1 else getattr(study_root, "root", None) or "recordings"
+                raise InputError(where, "no trial was found in any recording, so no cut-off frequency can be computed")
             freqs, amplitude = average_spectrum(segments, rates)
             cutoff = cutoff_frequency(freqs, amplitude, n_bins=n_bins, n_sd=n_sd, low_hz=low_hz)
             cutoff_hz = cutoff.cutoff_hz

@@ -64,7 +64,8 @@ def window_rms(signal: np.ndarray, rate_hz: float, *, start_s: float, end_s: flo
 
 
 def moving_rms(signal: np.ndarray, rate_hz: float, *, window_s: float = 1.0) -> np.ndarray:
-    """Moving RMS over ``window_s`` (centred), same shape as ``signal``."""
+    """Moving RMS over ``window_s`` seconds (centred) of a signal sampled at ``rate_hz`` (Hz); same
+    shape and units as ``signal`` (volts for EMG)."""
     from scipy.ndimage import uniform_filter1d
 
     width = max(1, int(round(window_s * rate_hz)))

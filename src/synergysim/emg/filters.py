@@ -32,7 +32,8 @@ def remove_dc(emg: np.ndarray) -> np.ndarray:
 
 
 def band_edges(rate_hz: float, low_hz: float, high_hz: float) -> tuple[float, float, str]:
-    """The usable band: ``high_hz`` clipped below Nyquist, with a note saying so (else "")."""
+    """The usable band in Hz at ``rate_hz`` (Hz): ``high_hz`` clipped below 0.95 x Nyquist, with a
+    note saying so (else "")."""
     nyquist = rate_hz / 2
     note = ""
     if high_hz >= MAX_NYQUIST_FRACTION * nyquist:
@@ -61,7 +62,8 @@ def rectify(emg: np.ndarray) -> np.ndarray:
 
 
 def lowpass(signal: np.ndarray, rate_hz: float, *, cutoff_hz: float = ENVELOPE_CUTOFF_HZ, order: int = 4) -> np.ndarray:
-    """Zero-lag Butterworth low-pass."""
+    """Zero-lag Butterworth low-pass at ``cutoff_hz`` (Hz) of a signal sampled at ``rate_hz`` (Hz);
+    the output has the signal's units (volts for a rectified EMG)."""
     from scipy.signal import butter, sosfiltfilt
 
     if not 0 < cutoff_hz < rate_hz / 2:

@@ -391,6 +391,16 @@ def trials_from_table(table, *, recording: str | None = None, source=None) -> li
         table = table[[same(v) for v in table["recording"]]]
         if table.empty:
             return []
+    table = table.copy()
+    for column in [c for c in ("start_s", "end_s", "centre_s") if c in table.columns]:
+        values = pd.to_numeric(table[column], errors="coerce")
+        bad = values.isna() if column != "centre_s" else values.isna() & table[column].notna()
+        bad |= ~np.isfinite(values.fillna(0.0))
+        if bad.any():
+            row = int(np.flatnonzero(bad.to_numpy())[0])
+            raise InputError(where, f"column {column} of the trial table has a missing or non-numeric time "
+                             f"{table[column].iloc[row]!r} (row {row + 1})")
+        table[column] = values
     trials = []
     for i, row in enumerate(table.sort_values("start_s").itertuples(index=False)):
         start, end = float(row.start_s), float(row.end_s)

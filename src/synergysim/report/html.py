@@ -24,7 +24,7 @@ th{background:#f3f3f3}td:first-child,th:first-child{text-align:left}
 img{max-width:100%;height:auto;display:block;margin:.5em 0}
 nav a{margin-right:.8em}.note{color:#666;font-size:.9em}.bad{color:#b00020;font-weight:600}.ok{color:#0a7a28;font-weight:600}
 details{margin:.4em 0}summary{cursor:pointer}pre{background:#f7f7f7;padding:.6em;overflow:auto;font-size:.8em}
-.grid{display:grid;grid-template-columns:repeat(auto-fill,minmax(240px,1fr));gap:.8em}.kv td{text-align:left}
+.scroll{overflow-x:auto}.grid{display:grid;grid-template-columns:repeat(auto-fill,minmax(240px,1fr));gap:.8em}.kv td{text-align:left}
 """
 
 SECTIONS = (
@@ -58,7 +58,7 @@ def _table(frame: pd.DataFrame | None, *, max_rows: int = 60, float_format="{:.3
     if frame is None or frame.empty:
         return '<p class="note">(empty)</p>'
     shown = frame.head(max_rows)
-    text = shown.to_html(index=False, border=0, float_format=float_format, na_rep="", escape=True)
+    text = '<div class="scroll">' + shown.to_html(index=False, border=0, float_format=float_format, na_rep="", escape=True) + "</div>"
     if len(frame) > max_rows:
         text += f'<p class="note">first {max_rows} of {len(frame)} rows; the whole table is in the Parquet/CSV file.</p>'
     return text

@@ -185,8 +185,7 @@ class _DaskExecutor:
                 self.client = Client(scheduler, timeout="10s")
             except (OSError, TimeoutError, ValueError) as error:
                 raise InputError("--scheduler", f"cannot connect to the Dask scheduler at {scheduler}: {error}") from None
-            self.description = {"mode": "dask-scheduler", "scheduler": str(scheduler),
-                                "workers": len(self.client.scheduler_info().get("workers", {}))}
+            self.description = {"mode": "dask-scheduler", "scheduler": str(scheduler), "workers": None}
         else:
             self._cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
                                          host="127.0.0.1", dashboard_address=None)
@@ -207,6 +206,11 @@ class _DaskExecutor:
             yield futures[future], value
 
     def close(self):
+        if self.description.get("workers") is None:
+            try:  # the workers that were there at the end of the run
+                self.description["workers"] = len(self.client.nthreads())
+            except Exception:
+                pass
         self.client.close()
         if self._cluster is not None:
             self._cluster.close()
