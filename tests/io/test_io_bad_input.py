@@ -142,3 +142,19 @@ def test_bad_input_makes_info_exit_2_with_one_line(tmp_path, request, capsys, ca
     lines = captured.err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("synergysim: error: ")
     assert str(path) in lines[0] and problem.lower() in lines[0].lower()
+
+
+def test_a_file_the_reader_cannot_open_is_an_input_error(tmp_path, monkeypatch):
+    """An OSError while reading (permissions, a vanished file) is named, not a traceback."""
+    import synergysim.io as sio
+
+    path = tmp_path / "p1_60deg.csv"
+    write_leeds_csv(path)
+
+    def failing_reader(path, **options):
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(sio, "reader_for", lambda fmt: failing_reader)
+    with pytest.raises(InputError) as caught:
+        sio.read(path, fmt="leeds-csv")
+    assert "Permission denied" in str(caught.value) and caught.value.source == str(path)

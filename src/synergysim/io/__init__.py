@@ -122,7 +122,12 @@ def read(path, *, mapping=None, rate_hz=None, fmt=None, unit=None, **options):
                 raise InputError("rate_hz", f"{fmt} files carry their own sampling rate; do not give rate_hz")
             allowed = ", ".join(p for p in accepted if p != "path")
             raise InputError(name, f"not an option of the {fmt} reader (its options: {allowed})")
-    return reader(path, **{k: v for k, v in given.items() if v is not None})
+    try:
+        return reader(path, **{k: v for k, v in given.items() if v is not None})
+    except (OSError, UnicodeDecodeError) as error:
+        # a permission problem, a vanished file, or bytes that are not text where text was expected
+        reason = getattr(error, "strerror", None) or str(error)
+        raise InputError(path, f"cannot be read as a {fmt} file: {reason}") from None
 
 
 __all__ = ["READERS", "RECORDING_EXTENSIONS", "detect_format", "read", "read_study", "reader_for"]

@@ -91,6 +91,11 @@ def check_file(path) -> Path:
         raise InputError(path, "is a folder, not a recording file (use read_study for a study folder)")
     if path.stat().st_size == 0:
         raise InputError(path, "the file is empty")
+    try:
+        with open(path, "rb") as handle:
+            handle.read(1)
+    except OSError as error:
+        raise InputError(path, f"cannot be opened: {error.strerror or error}") from None
     return path
 
 

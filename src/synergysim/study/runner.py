@@ -187,8 +187,12 @@ class _DaskExecutor:
                 raise InputError("--scheduler", f"cannot connect to the Dask scheduler at {scheduler}: {error}") from None
             self.description = {"mode": "dask-scheduler", "scheduler": str(scheduler), "workers": None}
         else:
-            self._cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
-                                         host="127.0.0.1", dashboard_address=None)
+            import dask
+
+            # the workers' statistical profiler costs about 20 % of a unit's time (the GA is pure Python)
+            with dask.config.set({"distributed.worker.profile.enabled": False}):
+                self._cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
+                                             host="127.0.0.1", dashboard_address=None)
             self.client = Client(self._cluster)
             self.description = {"mode": "dask-local-cluster", "workers": int(workers)}
 
