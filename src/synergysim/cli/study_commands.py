@@ -37,7 +37,8 @@ def _execution_options(command):
 @click.option("--out", "-o", "out", type=click.Path(path_type=Path), required=True, help="Output folder (tables, figures, report.html).")
 @click.option("--config", "config_path", type=click.Path(path_type=Path), default=None, help="TOML file with the parameters of every stage (defaults for the rest).")
 @click.option("--method", type=click.Choice(["paper", "standard"]), default=None, help="EMG activation method (overrides the config).")
-@click.option("--solver", default=None, help="Solver of the evolved patterns, e.g. ga, cmaes, static-opt (overrides the config).")
+@click.option("--solver", type=click.Choice(["ga", "cmaes", "static-opt", "space"]), default=None,
+              help="Solver of the evolved patterns: the paper's GA, CMA-ES, static optimisation, the solution space (overrides the config).")
 @_execution_options
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON summary (paths, counts, exit code) on stdout.")
 def run_command(study, out, config_path, method, solver, workers, scheduler, resume, quiet, as_json):
