@@ -51,8 +51,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 import zlib
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -60,6 +58,7 @@ from pathlib import Path
 
 import numpy as np
 
+from synergysim._atomic import atomic_open
 from synergysim.errors import InputError
 from synergysim.recording import CANONICAL_MUSCLES, Recording, Study
 
@@ -653,26 +652,9 @@ def synthetic_study(
 
 
 def _atomic_write(path: Path, write) -> None:
-    """Write a file through a temporary file in the same folder and ``os.replace``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temp_name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(handle, "w", encoding="utf-8", newline="\n") as stream:
-            write(stream)
-        os.chmod(temp_name, 0o666 & ~_umask())  # mkstemp makes it private; a normal file instead
-        os.replace(temp_name, path)
-    except BaseException:
-        try:
-            os.unlink(temp_name)
-        except FileNotFoundError:
-            pass
-        raise
-
-
-def _umask() -> int:
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
+    """Write a text file through ``write(stream)`` atomically (temporary file + ``os.replace``)."""
+    with atomic_open(path, "w", encoding="utf-8", newline="\n") as stream:
+        write(stream)
 
 
 def _previous_files(out: Path, keep: set[str]) -> list[Path]:

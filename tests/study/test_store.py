@@ -32,7 +32,9 @@ def test_a_write_that_fails_keeps_the_old_file(tmp_path, monkeypatch):
     def broken_replace(source, destination):
         raise OSError("disk full")
 
-    monkeypatch.setattr(store.os, "replace", broken_replace)
+    import synergysim._atomic
+
+    monkeypatch.setattr(synergysim._atomic.os, "replace", broken_replace)
     with pytest.raises(OSError, match="disk full"):
         store.atomic_write_text(target, "new")
     assert target.read_text() == "old"

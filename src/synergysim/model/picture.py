@@ -47,6 +47,38 @@ def leg_geometry(model, angle_deg: float, activations: Mapping[str, float] | Non
     return {"joints": joints, "muscles": paths, "activations": values, "angle_deg": angle}
 
 
+#: Where each muscle's name is written: (fraction of its path's length from the origin, the segment
+#: it runs along, +1 anterior / -1 posterior side of that segment), so names sit beside their
+#: muscle and muscles sharing a stretch of thigh or shank are named at different places.
+_LABEL_AT = {"RF": (0.25, "thigh", 1), "VL": (0.45, "thigh", 1), "VM": (0.7, "thigh", 1),
+             "ST": (0.25, "thigh", -1), "BF": (0.5, "thigh", -1), "MG": (0.45, "shank", -1),
+             "TA": (0.55, "shank", 1)}
+
+
+def _segment_normal(joints, segment: str, side: int) -> np.ndarray:
+    """Unit normal of the thigh (hip -> knee) or shank (knee -> ankle) in the picture, on the
+    anterior (+1: the segment's direction turned counter-clockwise; up for a supine leg) or
+    posterior (-1) side."""
+    ends = ("hip", "knee") if segment == "thigh" else ("knee", "ankle")
+    if not all(k in joints for k in ends):
+        return np.array([0.0, float(side)])
+    direction = np.asarray(joints[ends[1]]) - np.asarray(joints[ends[0]])
+    length = float(np.linalg.norm(direction)) or 1.0
+    return side * np.array([-direction[1], direction[0]]) / length
+
+
+def _point_along(points, fraction: float) -> np.ndarray:
+    """The point at ``fraction`` of a polyline's length from its first point."""
+    steps = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    if len(steps) == 0 or steps.sum() == 0:
+        return points[0]
+    distance = fraction * steps.sum()
+    cumulative = np.concatenate([[0.0], np.cumsum(steps)])
+    index = int(np.clip(np.searchsorted(cumulative, distance) - 1, 0, len(steps) - 1))
+    t = (distance - cumulative[index]) / steps[index] if steps[index] else 0.0
+    return points[index] + t * (points[index + 1] - points[index])
+
+
 def leg_picture(model, angle_deg: float, activations: Mapping[str, float] | None = None, *,
                 counter_torque_nm: float | None = None, title: str | None = None):
     """The leg at ``angle_deg`` as a matplotlib Figure (sagittal plane, ground frame, m).
@@ -62,7 +94,14 @@ def leg_picture(model, angle_deg: float, activations: Mapping[str, float] | None
 
     geometry = leg_geometry(model, angle_deg, activations)
     joints, paths, values = geometry["joints"], geometry["muscles"], geometry["activations"]
-    figure = Figure(figsize=(7, 5), layout="constrained")
+    # limits around the leg (joints and muscle paths, 0.12 m margin), the figure shaped to match so
+    # that with equal axes (1 m = 1 m both ways) the leg is not squashed into a thin strip
+    points = np.vstack([np.array(list(joints.values())).reshape(-1, 2), *paths.values()])
+    low, high = points.min(axis=0) - 0.12, points.max(axis=0) + 0.12
+    span = high - low
+    width_in = 8.0
+    height_in = float(np.clip(width_in * 0.8 * span[1] / span[0] + 1.4, 3.2, 7.0))
+    figure = Figure(figsize=(width_in, height_in), layout="constrained")
     axes = figure.subplots()
     colour_map = colormaps["coolwarm"]
     norm = Normalize(0.0, 1.0)
@@ -71,11 +110,19 @@ def leg_picture(model, angle_deg: float, activations: Mapping[str, float] | None
         chain = np.array(chain)
         axes.plot(chain[:, 0], chain[:, 1], color="0.45", lw=6, solid_capstyle="round", zorder=1, label="bones")
         axes.plot(chain[:, 0], chain[:, 1], "o", color="0.2", ms=7, zorder=3)
-    for muscle, points in paths.items():
+    placed: list[tuple[np.ndarray, tuple]] = []
+    for muscle, points_m in paths.items():
         colour = colour_map(norm(values.get(muscle, 0.0)))
-        axes.plot(points[:, 0], points[:, 1], color=colour, lw=2.5, zorder=2)
-        axes.annotate(muscle, points[len(points) // 2], fontsize=8, color=colour, xytext=(3, 3),
-                      textcoords="offset points")
+        axes.plot(points_m[:, 0], points_m[:, 1], color=colour, lw=2.5, zorder=2)
+        fraction, segment, side = _LABEL_AT.get(muscle, (0.5, "thigh", 1))
+        anchor = _point_along(points_m, fraction)
+        normal = _segment_normal(joints, segment, side)
+        crowd = sum(1 for other, other_normal in placed
+                    if other_normal == tuple(normal) and np.linalg.norm(other - anchor) < 0.1)
+        placed.append((anchor, tuple(normal)))
+        distance = 11 + 11 * crowd  # points away from the path, stacked where names would collide
+        axes.annotate(muscle, anchor, fontsize=9, fontweight="bold", color=colour,
+                      xytext=tuple(distance * normal), textcoords="offset points", ha="center", va="center", zorder=4)
     if "hip" in joints and "knee" in joints:  # the bed under the thigh, ending before the knee
         hip, knee = joints["hip"], joints["knee"]
         edge = hip[0] + 0.8 * (knee[0] - hip[0])
@@ -89,14 +136,17 @@ def leg_picture(model, angle_deg: float, activations: Mapping[str, float] | None
         tail, head = (start, end) if counter_torque_nm >= 0 else (end, start)
         axes.add_patch(FancyArrowPatch(tail, head, connectionstyle="arc3,rad=0.5", arrowstyle="-|>",
                                        mutation_scale=18, color="gold", lw=0))
-        axes.annotate(f"counter torque {counter_torque_nm:.1f} N·m", knee, xytext=(10, -30),
-                      textcoords="offset points", fontsize=9, color="darkgoldenrod")
+        # named in a corner (not beside the knee, where the muscle labels are)
+        axes.text(0.99, 0.97, f"counter torque at the knee (yellow arrow): {counter_torque_nm:.1f} N·m",
+                  transform=axes.transAxes, ha="right", va="top", fontsize=9, color="darkgoldenrod", zorder=5)
     mappable = figure.colorbar(
         __import__("matplotlib.cm", fromlist=["ScalarMappable"]).ScalarMappable(norm=norm, cmap=colour_map),
-        ax=axes, shrink=0.8,
+        ax=axes, shrink=0.8, fraction=0.04, pad=0.02,
     )
     mappable.set_label("activation")
-    axes.set_aspect("equal")
+    axes.set_aspect("equal", adjustable="box")
+    axes.set_xlim(low[0], high[0])
+    axes.set_ylim(low[1], high[1])
     axes.set(xlabel="x (m)", ylabel="y (m)",
              title=title or f"Knee at {geometry['angle_deg']:g} deg flexion (supine)")
     return figure

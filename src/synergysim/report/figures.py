@@ -194,26 +194,48 @@ def synergies_figure(synergies, synergy_vaf=None, *, vaf_threshold: float | None
     plt = _pyplot()
     pooled = synergies[synergies["scope"] == "pooled"]
     n = int(pooled["synergy"].max()) if len(pooled) else 0
-    figure, axes = plt.subplots(1, n + 1, figsize=(2.8 * (n + 1), 2.8), squeeze=False)
+    figure, axes = plt.subplots(1, n + 1, figsize=(2.8 * n + 4.0, 3.0), squeeze=False, width_ratios=[1] * n + [1.4])
     for index in range(1, n + 1):
         part = pooled[pooled["synergy"] == index]
         axes[0][index - 1].bar(part["muscle"], part["weight"], color="tab:green")
         axes[0][index - 1].set_title(f"pooled synergy {index}")
         axes[0][index - 1].tick_params(axis="x", labelsize=7)
+    if n:
+        axes[0][0].set_ylabel("weight (unit norm)")
     axis = axes[0][n]
-    if synergy_vaf is not None and len(synergy_vaf):
-        for scope, part in synergy_vaf.groupby("scope", sort=False):
-            axis.plot(part["n_synergies"], part["vaf"], marker="o", ms=3, label=str(scope),
-                      color="k" if scope == "pooled" else None)
-        axis.legend(fontsize=6)
-    if vaf_threshold is not None:
-        axis.axhline(vaf_threshold, color="tab:red", ls="--", lw=0.8)
-    axis.set_xlabel("number of synergies")
-    axis.set_ylabel("VAF")
-    axis.set_ylim(0, 1.02)
-    axis.set_title("VAF")
+    vaf_axis(axis, synergy_vaf, vaf_threshold=vaf_threshold)
     figure.suptitle("Muscle synergies (NMF of the activation table, trials x muscles)")
     return figure
+
+
+def vaf_axis(axis, synergy_vaf, *, vaf_threshold: float | None = None) -> None:
+    """VAF against the number of synergies (integer ranks 1..the largest fitted), one line per
+    scope (pooled in black), the chosen number ringed, and the threshold as a dashed line."""
+    ranks, lowest = [1], 1.0
+    if synergy_vaf is not None and len(synergy_vaf):
+        for scope, part in synergy_vaf.groupby("scope", sort=False):
+            part = part.sort_values("n_synergies")
+            colour = "k" if scope == "pooled" else None
+            line, = axis.plot(part["n_synergies"], part["vaf"], marker="o", ms=3, lw=1.2 if scope == "pooled" else 0.8,
+                              label=str(scope), color=colour, zorder=3 if scope == "pooled" else 2)
+            chosen = part[part["chosen"].astype(bool)]
+            axis.plot(chosen["n_synergies"], chosen["vaf"], "o", ms=8, mfc="none", color=line.get_color(), zorder=4)
+        ranks = sorted(int(r) for r in synergy_vaf["n_synergies"].unique())
+        lowest = float(synergy_vaf["vaf"].min())
+        axis.legend(fontsize=6, loc="lower right", title="ringed: chosen", title_fontsize=6)
+    if vaf_threshold is not None:
+        axis.axhline(vaf_threshold, color="tab:red", ls="--", lw=0.8)
+        axis.annotate(f"{100 * vaf_threshold:g} % VAF", (0.02, vaf_threshold), xycoords=("axes fraction", "data"),
+                      xytext=(0, 2), textcoords="offset points", fontsize=7, color="tab:red", va="bottom")
+        lowest = min(lowest, vaf_threshold)
+    top = max(ranks)
+    axis.set_xticks(range(1, top + 1))
+    axis.set_xlim(0.5, top + 0.5)
+    axis.set_ylim(max(0.0, np.floor((lowest - 0.03) * 20) / 20), 1.005)
+    axis.set_xlabel("number of synergies")
+    axis.set_ylabel("VAF")
+    axis.set_title("VAF")
+    axis.grid(alpha=0.3)
 
 
 def spectrum_figure(spectrum, cutoff_hz):

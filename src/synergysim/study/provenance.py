@@ -3,13 +3,33 @@
 from __future__ import annotations
 
 import platform
+import re
 import sys
 from datetime import datetime, timezone
 from importlib import metadata
 
-#: Distributions whose versions are recorded (the package's dependencies from pyproject.toml).
-DEPENDENCIES = ("numpy", "scipy", "pandas", "pyarrow", "scikit-learn", "matplotlib", "click", "rich",
-                "opensim", "neo", "ezc3d", "pyedflib", "pymoo", "cma", "dask", "distributed")
+#: Distributions whose versions are always recorded (pyproject.toml's dependencies); the installed
+#: package's own metadata adds any others it declares (:func:`dependency_names`).
+DEPENDENCIES = ("numpy", "scipy", "pandas", "pyarrow", "scikit-learn", "threadpoolctl", "matplotlib", "click",
+                "rich", "opensim", "neo", "ezc3d", "pyedflib", "pymoo", "cma", "dask", "distributed")
+
+
+def dependency_names() -> list[str]:
+    """The distributions synergysim depends on: :data:`DEPENDENCIES` plus its metadata's
+    ``Requires-Dist`` (optional extras such as ``test`` left out)."""
+    names = list(DEPENDENCIES)
+    try:
+        requires = metadata.requires("synergysim") or []
+    except metadata.PackageNotFoundError:
+        requires = []
+    for requirement in requires:
+        marker = requirement.partition(";")[2]
+        if "extra" in marker:
+            continue
+        match = re.match(r"\s*([A-Za-z0-9][A-Za-z0-9._-]*)", requirement)
+        if match and match.group(1).lower() not in {n.lower() for n in names}:
+            names.append(match.group(1))
+    return names
 
 
 def utc_now() -> str:
@@ -20,7 +40,7 @@ def utc_now() -> str:
 def package_versions() -> dict[str, str | None]:
     """Installed version of synergysim and of each dependency (None when not installed)."""
     versions = {}
-    for name in ("synergysim", *DEPENDENCIES):
+    for name in ("synergysim", *dependency_names()):
         try:
             versions[name] = metadata.version(name)
         except metadata.PackageNotFoundError:

@@ -265,6 +265,12 @@ def _frame(rows, columns=None) -> pd.DataFrame:
     return frame
 
 
+def _table_hash(frame: pd.DataFrame) -> str:
+    """sha256 of a table's columns and values (what a unit computed from it depends on)."""
+    rows = pd.util.hash_pandas_object(frame, index=False).to_numpy().tobytes() if len(frame) else b""
+    return text_sha256(",".join(map(str, frame.columns)), rows.hex())
+
+
 def _sort(frame: pd.DataFrame, by) -> pd.DataFrame:
     by = [c for c in by if c in frame.columns]
     if not by or frame.empty:
@@ -313,7 +319,7 @@ def run_study(path, config=None, *, out=None, workers=None, scheduler=None, resu
         raise InputError(root, "the study must be a folder of recordings")
     files = stages.find_recordings(root)
     if not files:
-        raise InputError(root, f"no recording files found (looked for {', '.join(stages.RECORDING_EXTENSIONS)})")
+        raise InputError(root, f"no recording files found (looked for {', '.join(stages.recording_extensions())})")
     out = None if out is None else Path(out)
     if out is not None:
         try:
@@ -326,7 +332,7 @@ def run_study(path, config=None, *, out=None, workers=None, scheduler=None, resu
     else:
         cache = _MemoryCache()
     progress = progress if isinstance(progress, Progress) else Progress(progress)
-    counts = {kind: {"cached": 0, "computed": 0} for kind in ("recording", "activations", "trial")}
+    counts = {kind: {"cached": 0, "computed": 0} for kind in ("recording", "activations", "trial", "analyses")}
     executor = None
     try:
         relative = {f.relative_to(root).as_posix(): f for f in files}
@@ -435,9 +441,21 @@ def _pipeline(root, relative, hashes, config, *, executor, cache, progress, coun
     if not tables["recordings"].empty:
         tables["recordings"]["sha256"] = tables["recordings"]["recording"].map(hashes)
 
-    # 4. study-level analyses (cheap; from the tables above)
-    progress.log("study-level analyses: correlations, synergies, sub-maximal trials")
-    analyses = stages.study_analyses(tables, config)
+    # 4. study-level analyses (correlations, synergies, sub-maximal trials), a unit keyed by the
+    # content of the tables they read and their own configuration sections
+    analysis_key = text_sha256("analyses", stages.UNIT_VERSION, _table_hash(tables["activations"]),
+                               _table_hash(tables["torques"]), section_hash(config, "correlations", "synergies", "submaximal"))
+    progress.stage("analyses", 1)
+    analyses = cache.get("analyses", analysis_key)
+    if analyses is UnitCache.MISSING:
+        analyses = stages.study_analyses(tables, config)
+        cache.put("analyses", analysis_key, analyses)
+        counts["analyses"]["computed"] += 1
+        progress.advance("analyses", "study", "computed")
+    else:
+        counts["analyses"]["cached"] += 1
+        progress.advance("analyses", "study", "cached")
+    analyses = dict(analyses)
     notes = [f"{name} not computed: {reason}" for name, reason in analyses.pop("failures", {}).items()]
     for note in notes:
         progress.warn(note)

@@ -21,7 +21,6 @@ Units and what they depend on:
 from __future__ import annotations
 
 import functools
-import io
 import json
 import time
 import traceback
@@ -63,6 +62,13 @@ def missing_stages() -> list[str]:
 def _options(section: dict, *drop: str) -> dict:
     """Config options as keyword arguments: lists back to tuples, unset (None) options left out."""
     return {k: (tuple(v) if isinstance(v, list) else v) for k, v in section.items() if k not in drop and v is not None}
+
+
+def recording_extensions() -> tuple[str, ...]:
+    """File name endings the readers know (``.csv``, ``.smr``, ``.c3d``, ``.edf``, ...)."""
+    from synergysim.io import RECORDING_EXTENSIONS
+
+    return tuple(RECORDING_EXTENSIONS)
 
 
 def find_recordings(root: Path) -> list[Path]:
@@ -149,17 +155,10 @@ def recording_unit(path: str, root: str, config: dict) -> dict:
             "seconds": time.perf_counter() - started}
 
 
-def _figure_png(figure, *, dpi: int) -> bytes:
-    buffer = io.BytesIO()
-    figure.savefig(buffer, format="png", dpi=dpi)
-    return buffer.getvalue()
-
-
 def _localisation_png(recording, localisation, *, dpi: int) -> bytes | None:
-    from synergysim.report.figures import trial_localisation_figure
+    from synergysim.report.figures import figure_png, trial_localisation_figure
 
-    figure = trial_localisation_figure(recording, localisation)
-    return _figure_png(figure, dpi=dpi)
+    return figure_png(trial_localisation_figure(recording, localisation), dpi=dpi)
 
 
 def study_activations(files: dict[str, str], trials: dict[str, list[dict]], root: str, config: dict) -> dict:
@@ -384,25 +383,37 @@ def synergy_tables(activations, options: dict):
     """NMF synergies of the activation table (trials x muscles), pooled and per subject.
 
     Returns ``(synergies, synergy_vaf)``: one row per synergy and muscle (weights of the chosen
-    number), and the VAF of every number of synergies tried.
+    number), and the VAF of every number of synergies from 1 to ``max_synergies`` (default: the
+    number of muscles), with the chosen one marked. The choice stops at the first number that
+    reaches the VAF threshold; the larger numbers are fitted too (same restarts and seeds) so the
+    VAF curve shows how much each further synergy explains.
     """
     import pandas as pd
     from synergysim.synergies import extract_synergies
+    from synergysim.synergies.nmf import fit_nmf
 
+    options = _options(options)
     rows, vaf_rows = [], []
     scopes = [("pooled", None)] + [(str(s), s) for s in sorted(activations["subject"].dropna().unique())]
     for scope, subject in scopes:
         matrix = activation_matrix(activations, subject=subject).dropna()
         if len(matrix) < 2:
             continue
-        result = extract_synergies(matrix, **_options(options))
+        result = extract_synergies(matrix, **options)
         for index, synergy in enumerate(np.asarray(result.weights), start=1):
             for muscle, weight in zip(result.muscles, synergy):
                 rows.append({"scope": scope, "n_synergies": int(result.n_synergies), "synergy": index,
                              "muscle": str(muscle), "weight": float(weight), "vaf": float(result.vaf)})
-        for row in result.vaf_by_rank.itertuples():
-            vaf_rows.append({"scope": scope, "n_synergies": int(row.n_synergies), "vaf": float(row.vaf),
-                             "min_muscle_vaf": float(row.min_muscle_vaf), "chosen": int(row.n_synergies) == int(result.n_synergies)})
+        fits = dict(result.fits)
+        top = matrix.shape[1] if options.get("max_synergies") is None else min(int(options["max_synergies"]), matrix.shape[1])
+        for rank in range(1, top + 1):
+            if rank not in fits:
+                fits[rank] = fit_nmf(matrix.to_numpy(dtype=float), rank, n_restarts=int(options.get("n_restarts", 10)),
+                                     random_state=int(options.get("random_state", 0)))
+        for rank, fit in sorted(fits.items()):
+            vaf_rows.append({"scope": scope, "n_synergies": int(rank), "vaf": float(fit.vaf),
+                             "min_muscle_vaf": float(np.nanmin(fit.vaf_per_muscle)),
+                             "chosen": int(rank) == int(result.n_synergies)})
     return pd.DataFrame(rows, columns=SYNERGY_COLUMNS), pd.DataFrame(vaf_rows, columns=SYNERGY_VAF_COLUMNS)
 
 

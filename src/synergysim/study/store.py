@@ -1,8 +1,8 @@
 """The results store: atomic writes, tidy tables (Parquet, CSV copies of the small ones), the unit cache.
 
 Every file is written to a temporary file in the same folder and renamed over the target
-(``os.replace``), so a run killed at any moment leaves either the old file or the new one, never a
-half-written one. The unit cache keeps one pickle per finished unit under ``OUT/cache/<kind>/``,
+(``os.replace``, see :mod:`synergysim._atomic`), so a run killed at any moment leaves either the
+old file or the new one, never a half-written one. The unit cache keeps one pickle per finished unit under ``OUT/cache/<kind>/``,
 named by the unit's key (hash of its input bytes and of the configuration sections it depends on).
 """
 
@@ -11,12 +11,12 @@ from __future__ import annotations
 import hashlib
 import io
 import json
-import os
 import pickle
-import tempfile
 from pathlib import Path
 
 import pandas as pd
+
+from synergysim._atomic import atomic_write_bytes, atomic_write_text
 
 #: Tables with at most this many rows also get a CSV copy beside the Parquet file.
 CSV_MAX_ROWS = 50_000
@@ -26,42 +26,12 @@ TABLES = ("recordings", "trials", "activations", "torques", "torque_muscles", "e
           "correlations", "synergies", "synergy_vaf", "submaximal", "failures")
 
 
-def _umask() -> int:
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
-
-
-#: Permissions of written files: what ``open`` would give (0o666 less the umask), not mkstemp's 0o600.
-_FILE_MODE = 0o666 & ~_umask()
-
-
-def atomic_write_bytes(path, data: bytes) -> Path:
-    """Write ``data`` to ``path`` through a temporary file in the same folder and a rename."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        os.chmod(temporary, _FILE_MODE)
-        with os.fdopen(handle, "wb") as stream:
-            stream.write(data)
-            stream.flush()
-            os.fsync(stream.fileno())
-        os.replace(temporary, path)
-    except BaseException:
-        try:
-            os.unlink(temporary)
-        except FileNotFoundError:
-            pass
-        raise
-    return path
-
-
-def atomic_write_text(path, text: str) -> Path:
-    return atomic_write_bytes(path, text.encode("utf-8"))
+__all__ = ["atomic_write_bytes", "atomic_write_text", "atomic_write_json", "file_sha256", "text_sha256",
+           "write_table", "read_table", "read_tables", "UnitCache", "TABLES", "CSV_MAX_ROWS"]
 
 
 def atomic_write_json(path, document) -> Path:
+    """Write ``document`` as indented JSON (NaN allowed), atomically."""
     return atomic_write_text(path, json.dumps(document, indent=2, sort_keys=False, default=str, allow_nan=True) + "\n")
 
 

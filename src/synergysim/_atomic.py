@@ -1,0 +1,71 @@
+"""Atomic file writes: a temporary file in the target's folder, then ``os.replace`` over the target.
+
+A process killed at any moment leaves either the old file or the new one, never a half-written
+one (the rename is atomic on POSIX and Windows within one file system). Shared by the synthetic
+study generator and the study's results store.
+
+>>> import tempfile, pathlib
+>>> target = pathlib.Path(tempfile.mkdtemp()) / "a.txt"
+>>> with atomic_open(target, "w") as stream:
+...     _ = stream.write("hello")
+>>> target.read_text()
+'hello'
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from contextlib import contextmanager
+from pathlib import Path
+
+
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+#: Permissions of written files: what ``open`` would give (0o666 less the umask), not mkstemp's 0o600.
+FILE_MODE = 0o666 & ~_umask()
+
+
+@contextmanager
+def atomic_open(path, mode: str = "wb", *, encoding: str | None = None, newline: str | None = None):
+    """Open a temporary file beside ``path`` for writing; on a clean exit it replaces ``path``.
+
+    ``mode`` is ``"wb"`` or ``"w"`` (text, ``encoding`` defaults to UTF-8). The data are flushed
+    and fsync'ed before the rename. On an exception the temporary file is removed and ``path``
+    keeps its old content (or stays absent).
+    """
+    if mode not in ("w", "wb"):
+        raise ValueError(f"mode must be 'w' or 'wb', got {mode!r}")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with (os.fdopen(handle, "w", encoding=encoding or "utf-8", newline=newline) if mode == "w"
+              else os.fdopen(handle, "wb")) as stream:
+            os.chmod(temporary, FILE_MODE)
+            yield stream
+            stream.flush()
+            os.fsync(stream.fileno())
+        os.replace(temporary, path)
+    except BaseException:
+        try:
+            os.unlink(temporary)
+        except FileNotFoundError:
+            pass
+        raise
+
+
+def atomic_write_bytes(path, data: bytes) -> Path:
+    """Write ``data`` to ``path`` atomically; returns the path."""
+    with atomic_open(path, "wb") as stream:
+        stream.write(data)
+    return Path(path)
+
+
+def atomic_write_text(path, text: str) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` atomically; returns the path."""
+    return atomic_write_bytes(path, text.encode("utf-8"))
