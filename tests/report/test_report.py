@@ -88,3 +88,37 @@ def test_browser_check_catches_errors_and_broken_images(tmp_path):
     page = check_page(bad, tmp_path / "bad.png")
     assert len(page["errors"]) == 1 and "undefinedFunction" in page["errors"][0]
     assert page["images"] == [{"alt": "broken", "complete": True, "naturalWidth": 0}]
+
+
+def test_leg_picture_is_to_scale_with_readable_labels(run_with_a_failure):
+    """The leg picture: equal axes (1 m = 1 m) around the leg, not a strip widened by the bed, the
+    muscle names and the counter torque legible (no two texts overlap)."""
+    import itertools
+    import json
+
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    from synergysim.report.figures import leg_figure
+    from synergysim.study.store import read_tables
+
+    out, _ = run_with_a_failure
+    config = json.loads((out / "provenance.json").read_text())["config"]
+    figure = leg_figure(read_tables(out), config)
+    axes = figure.axes[0]
+    assert axes.get_aspect() == 1.0
+    FigureCanvasAgg(figure).draw()
+    renderer = figure.canvas.get_renderer()
+    (x0, x1), (y0, y1) = axes.get_xlim(), axes.get_ylim()
+    box = axes.get_window_extent(renderer)
+    assert box.height / box.width == pytest.approx((y1 - y0) / (x1 - x0), rel=0.02)  # to scale
+    assert x1 - x0 < 1.5 and (y1 - y0) / (x1 - x0) > 0.3  # the leg (about 1 m) fills the picture
+    for line in axes.get_lines():  # bones and muscles inside the limits
+        xy = line.get_xydata()
+        assert (xy[:, 0] >= x0).all() and (xy[:, 0] <= x1).all() and (xy[:, 1] >= y0).all() and (xy[:, 1] <= y1).all()
+    texts = [t for t in axes.texts if t.get_text()]
+    assert {t.get_text() for t in texts} >= {"RF", "VL", "VM", "ST", "BF", "MG", "TA"}
+    assert any("counter torque" in t.get_text() for t in texts)
+    extents = [(t.get_text(), t.get_window_extent(renderer)) for t in texts]
+    overlapping = [(a, b) for (a, ea), (b, eb) in itertools.combinations(extents, 2) if ea.overlaps(eb)]
+    assert overlapping == []
+    assert all(t.get_fontsize() >= 8 for t in texts)

@@ -1,20 +1,36 @@
-"""The same tables whether the units run serially in-process or on a Dask cluster."""
+"""The same tables whether the units run serially in-process, on a Dask cluster, or in threads.
+
+Robust on a loaded 2-core machine: the cluster gets generous start-up and connection timeouts
+(its start, not its speed, is what may be slow), its workers have no profiler, and a run that
+lost units says which and why before the tables are compared.
+"""
 
 from __future__ import annotations
+
+import sys
+from concurrent.futures import ThreadPoolExecutor
 
 import pandas as pd
 
 from synergysim import run_study
+from synergysim.study import stages
 from synergysim.study.store import read_tables
+
+#: Dask settings of the test cluster: patient connections (a spawned worker importing distributed
+#: can take 10+ s on a busy machine), no statistical profiler (CPU the units need).
+CLUSTER_CONFIG = {"distributed.comm.timeouts.connect": "120s", "distributed.comm.timeouts.tcp": "120s",
+                  "distributed.worker.profile.enabled": False}
 
 
 def test_local_cluster_gives_the_serial_tables(small_study, test_config, serial_run, tmp_path):
+    import dask
     from distributed import LocalCluster
 
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address=None) as cluster:
+    with dask.config.set(CLUSTER_CONFIG), LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None) as cluster:
         result = run_study(small_study[0], test_config, out=tmp_path / "out", scheduler=cluster.scheduler_address,
                            progress="none")
+    assert result.tables["failures"].empty, result.tables["failures"].to_dict("records")
     assert result.provenance["execution"]["mode"] == "dask-scheduler"
     assert result.provenance["execution"]["workers"] == 2
     serial = read_tables(serial_run[1])
@@ -22,3 +38,32 @@ def test_local_cluster_gives_the_serial_tables(small_study, test_config, serial_
     assert sorted(serial) == sorted(distributed)
     for name in serial:
         pd.testing.assert_frame_equal(distributed[name], serial[name], check_exact=True, obj=name)
+
+
+def test_trial_units_in_threads_of_one_process_give_the_serial_rows(serial_run):
+    """Units running at once in the threads of one worker (a ``dask worker --nthreads 3``) do not
+    share an OpenSim model (one mutable State each), so every row is the serial run's."""
+    result, _ = serial_run
+    config = result.config
+    activations = result.tables["activations"]
+    payloads = []
+    for (rel, trial), group in activations.groupby(["recording", "trial"], sort=True):
+        first = group.iloc[0]
+        payloads.append({"recording": rel, "subject": first["subject"], "knee_angle_deg": float(first["knee_angle_deg"]),
+                         "position": first["position"], "trial": int(trial),
+                         "activations": {str(m): float(a) for m, a in zip(group["muscle"], group["activation"])}})
+    trial_config = {k: config[k] for k in ("model", "torque", "evolve")}
+    interval = sys.getswitchinterval()
+    sys.setswitchinterval(1e-5)  # switch threads often (with a shared model this fails the units)
+    try:
+        with ThreadPoolExecutor(max_workers=3) as pool:
+            units = list(pool.map(lambda payload: stages.trial_unit(payload, trial_config), payloads))
+    finally:
+        sys.setswitchinterval(interval)
+    assert all("failure" not in unit for unit in units), [unit.get("failure") for unit in units]
+    for name, keys in (("torques", ["recording", "trial", "method"]), ("torque_muscles", ["recording", "trial", "muscle"]),
+                       ("comparison", ["recording", "trial", "run"])):
+        threaded = pd.DataFrame([row for unit in units for row in unit[name]]).sort_values(keys, kind="mergesort")
+        serial = result.tables[name]
+        pd.testing.assert_frame_equal(threaded.reset_index(drop=True)[list(serial.columns)], serial,
+                                      check_exact=True, check_dtype=False, obj=name)

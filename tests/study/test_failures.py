@@ -71,9 +71,27 @@ def test_study_without_a_usable_recording_exits_2(tmp_path):
     assert pd.read_csv(tmp_path / "out" / "failures.csv")["file"].tolist() == ["Supine/0deg/p1/p1_0deg.csv"]
 
 
-def test_missing_study_folder_exits_2(tmp_path):
-    completed = run_cli("run", tmp_path / "nowhere", "--out", tmp_path / "out")
-    assert completed.returncode == 2 and "nowhere" in completed.stderr and "Traceback" not in completed.stderr
+@pytest.mark.parametrize("layout, expected", [
+    ("missing", "the study folder does not exist"),
+    ("empty", "no recording files found (looked for .smr"),
+    ("only notes", "no recording files found"),
+    ("a file", "the study must be a folder of recordings"),
+])
+def test_unusable_study_folder_exits_2_in_one_line(tmp_path, layout, expected):
+    study = tmp_path / "nowhere"
+    if layout == "empty":
+        study.mkdir()
+    elif layout == "only notes":
+        (study / "p1").mkdir(parents=True)
+        (study / "p1" / "notes.txt").write_text("no recordings here\n")
+        (study / ".hidden.csv").write_text("time,RF\n0,0\n")
+    elif layout == "a file":
+        study.write_text("time,RF\n0,0\n")
+    completed = run_cli("run", study, "--out", tmp_path / "out")
+    assert completed.returncode == 2
+    assert completed.stderr.count("\n") == 1 and "Traceback" not in completed.stderr
+    assert completed.stderr.startswith(f"synergysim: error: {study}: ") and expected in completed.stderr
+    assert completed.stdout == ""
 
 
 @pytest.mark.parametrize("text, expected", [

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import re
 import sys
 import tomllib
 from pathlib import Path
@@ -84,8 +85,12 @@ def test_outputs_written(serial_run, small_study, test_config):
         pd.testing.assert_frame_equal(on_disk[name], result.tables[name].reset_index(drop=True), check_dtype=False)
     assert not list(out.rglob("*.tmp")), "temporary files left behind"
     provenance = json.loads((out / "provenance.json").read_text())
-    for package in ("synergysim", "numpy", "pandas", "opensim", "pymoo", "dask", "distributed"):
-        assert provenance["versions"][package], package
+    pyproject = tomllib.loads((Path(__file__).resolve().parents[2] / "pyproject.toml").read_text())
+    dependencies = [re.match(r"[A-Za-z0-9._-]+", d).group(0) for d in pyproject["project"]["dependencies"]]
+    assert len(dependencies) >= 15
+    for package in ("synergysim", *dependencies):
+        assert provenance["versions"][package], package  # every dependency of pyproject.toml, installed
+    assert provenance["python"] and provenance["execution"] == {"mode": "serial"}
     assert provenance["started"] <= provenance["finished"]
     files = provenance["inputs"]["files"]
     study = small_study[0]
@@ -116,3 +121,75 @@ def test_report_opens_in_a_browser(serial_run, tmp_path):
     assert page["errors"] == []
     assert len(page["images"]) >= 10 and all(image["naturalWidth"] > 0 for image in page["images"]), page["images"]
     assert page["screenshot"].stat().st_size > 10_000
+
+
+def test_vaf_curve_covers_every_number_of_synergies(serial_run, test_config):
+    """The VAF of 1..7 synergies per scope (not only up to the chosen number), the chosen number
+    the smallest reaching the threshold, and the report's VAF panel on integer ranks 1..7."""
+    result, _ = serial_run
+    curve, synergies = result.tables["synergy_vaf"], result.tables["synergies"]
+    threshold = result.config["synergies"]["vaf_threshold"]
+    assert set(curve["scope"]) == {"pooled", "p1", "p2"}
+    for scope, part in curve.groupby("scope"):
+        part = part.sort_values("n_synergies")
+        assert part["n_synergies"].tolist() == list(range(1, len(CANONICAL_MUSCLES) + 1)), scope
+        assert part["vaf"].iloc[-1] > 0.999  # as many synergies as muscles reconstruct the matrix
+        assert (np.diff(part["vaf"]) > -1e-3).all(), scope  # more synergies never explain much less
+        chosen = int(part.loc[part["chosen"], "n_synergies"].item())
+        assert chosen == int(part.loc[part["vaf"] >= threshold, "n_synergies"].min()), scope
+        assert set(synergies.loc[synergies["scope"] == scope, "n_synergies"]) == {chosen}
+    vaf_axis = result.figures["synergies"].axes[-1]
+    assert [int(t) for t in vaf_axis.get_xticks()] == list(range(1, 8))
+    low, high = vaf_axis.get_ylim()
+    assert low < threshold < high and high <= 1.01
+    assert any(np.allclose(line.get_ydata(), threshold) for line in vaf_axis.get_lines())
+
+
+def test_each_stage_callable_on_its_own(serial_run, small_study):
+    """The unit functions reproduce the run's rows when called directly (the Python API's stages)."""
+    from synergysim.study import stages
+
+    result, _ = serial_run
+    study = small_study[0]
+    config = result.config
+    rel = "Supine/60deg/p2/p2_60deg.csv"
+    unit = stages.recording_unit(str(study / rel), str(study),
+                                 {"reading": config["reading"], "trials": config["trials"], "report": {"dpi": 40}})
+    trials = result.tables["trials"]
+    expected = trials[trials["recording"] == rel].reset_index(drop=True)
+    pd.testing.assert_frame_equal(pd.DataFrame(unit["trials"]), expected, check_dtype=False)
+    activations = result.tables["activations"]
+    part = activations[(activations["recording"] == rel) & (activations["trial"] == 2)]
+    payload = {"recording": rel, "subject": "p2", "knee_angle_deg": 60.0, "position": part["position"].iloc[0],
+               "trial": 2, "activations": dict(zip(part["muscle"], part["activation"]))}
+    unit = stages.trial_unit(payload, {k: config[k] for k in ("model", "torque", "evolve")})
+    torques = result.tables["torques"]
+    row = torques[(torques["recording"] == rel) & (torques["trial"] == 2)].iloc[0]
+    assert unit["torques"][0]["muscle_torque_nm"] == row["muscle_torque_nm"]
+    comparison = result.tables["comparison"]
+    assert unit["comparison"][0]["evolved_torque_nm"] == comparison[
+        (comparison["recording"] == rel) & (comparison["trial"] == 2)]["evolved_torque_nm"].item()
+
+
+def test_counter_torque_protocol_on_request(tmp_path):
+    """``[torque] method = "both"``: the paper's counter-torque protocol beside the static torque of
+    every trial, agreeing with it (tests/protocol: within 3 %), counter torque = muscles + gravity."""
+    from synergysim import run_study
+    from synergysim.synthetic import write_study
+
+    study = tmp_path / "study"
+    write_study(study, subjects=1, angles=(60,), trials=3, seed=4)
+    result = run_study(study, {"torque": {"method": "both"}, "evolve": {"solver": "static-opt"},
+                               "report": {"dpi": 30, "leg_picture": False}}, progress="none")
+    torques = result.tables["torques"]
+    assert sorted(torques["method"].value_counts().items()) == [("counter-torque", 3), ("static", 3)]
+    wide = torques.pivot(index="trial", columns="method", values="muscle_torque_nm")
+    np.testing.assert_allclose(wide["counter-torque"], wide["static"], rtol=0.03)
+    protocol = torques[torques["method"] == "counter-torque"]
+    np.testing.assert_allclose(protocol["counter_torque_nm"], protocol["muscle_torque_nm"] + protocol["gravity_moment_nm"],
+                               atol=1e-6)
+    assert torques.loc[torques["method"] == "static", "counter_torque_nm"].isna().all()
+    # the evolved patterns reproduce the static torque (the first method), one per trial
+    assert len(result.tables["comparison"]) == 3
+    np.testing.assert_allclose(result.tables["comparison"]["target_torque_nm"].to_numpy(),
+                               wide["static"].to_numpy())

@@ -12,7 +12,7 @@ import pandas as pd
 
 from synergysim.study.store import read_tables
 
-UNIT_LINE = re.compile(r"^synergysim: (recording|activations|trial) \d+/\d+ (\S+): (cached|computed|failed)")
+UNIT_LINE = re.compile(r"^synergysim: (recording|activations|trial|analyses) \d+/\d+ (\S+): (cached|computed|failed)")
 
 
 def _units(stderr: str) -> dict[str, dict[str, set]]:
@@ -66,16 +66,31 @@ def test_killed_run_resumes_without_redoing_finished_units(small_study, test_con
     assert not after["trial"]["computed"] & finished_trials, "a finished unit was computed again"
     assert finished_trials <= after["trial"]["cached"]
     assert len(after["trial"]["computed"] | after["trial"]["cached"]) == 12
+    assert after["analyses"] == {"computed": {"study"}}
+    _assert_same_tables(out, serial_run[1])
+    assert not list(out.rglob("*.tmp")), "temporary files of the killed run left behind"
+
+    # resuming a finished run redoes nothing and rewrites the same tables
+    again = _run(study, "--out", out, "--config", test_config, "--resume")
+    assert again.returncode == 0, again.stderr
+    units = _units(again.stderr)
+    assert {kind: set(statuses) for kind, statuses in units.items()} == {
+        "recording": {"cached"}, "activations": {"cached"}, "trial": {"cached"}, "analyses": {"cached"}}
     _assert_same_tables(out, serial_run[1])
 
     # a changed option of a late stage reuses every unit; one of the trial stage redoes only trials
     changed = tmp_path / "changed.toml"
-    changed.write_text(test_config.read_text() + "\n[submaximal]\nratio = 0.5\n")
+    assert (out / "figures" / "leg.png").exists()
+    changed.write_text(test_config.read_text().replace("[report]", "[report]\nleg_picture = false")
+                       + "\n[submaximal]\nratio = 0.5\n")
     rerun = _run(study, "--out", out, "--config", changed, "--resume")
     assert rerun.returncode == 0, rerun.stderr
     units = _units(rerun.stderr)
     assert set(units["recording"]) == set(units["activations"]) == set(units["trial"]) == {"cached"}
+    assert units["analyses"] == {"computed": {"study"}}
     assert not pd.read_parquet(out / "submaximal.parquet")["submaximal"].any()  # nothing is below half
+    assert not (out / "figures" / "leg.png").exists()  # no figure of an earlier run stays behind
+    assert 'alt="leg picture"' not in (out / "report.html").read_text()
 
     changed.write_text(test_config.read_text() + "\n[evolve]\nseed = 7\n")
     rerun = _run(study, "--out", out, "--config", changed, "--resume")
@@ -83,6 +98,7 @@ def test_killed_run_resumes_without_redoing_finished_units(small_study, test_con
     units = _units(rerun.stderr)
     assert set(units["recording"]) == set(units["activations"]) == {"cached"}
     assert set(units["trial"]) == {"computed"} and len(units["trial"]["computed"]) == 12
+    assert units["analyses"] == {"cached": {"study"}}  # same activations and torques: nothing to redo
     assert read_tables(out)["torques"].equals(read_tables(serial_run[1])["torques"])
 
     # a changed input file redoes its recording and the study-level activations; trials whose
@@ -98,4 +114,4 @@ def test_killed_run_resumes_without_redoing_finished_units(small_study, test_con
     units = _units(rerun.stderr)
     assert units["recording"] == {"computed": {edited}, "cached": before["recording"]["computed"] - {edited}}
     assert units["activations"] == {"computed": {"study"}}
-    assert set(units["trial"]) == {"cached"}
+    assert set(units["trial"]) == {"cached"} and units["analyses"] == {"cached": {"study"}}

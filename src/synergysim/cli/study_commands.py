@@ -69,6 +69,9 @@ def _overrides(*, method, solver) -> dict:
 
 def _finish(result, as_json: bool) -> None:
     summary = result.summary()
+    for key in ("out", "report"):  # absolute, so the path can be opened from anywhere
+        if summary[key] is not None:
+            summary[key] = str(Path(summary[key]).absolute())
     if as_json:
         emit_json(summary)
         return

@@ -162,7 +162,8 @@ def write_report(out) -> Path:
     body.append('<h2 id="failures">Failures</h2>' + (
         '<p class="ok">None: every recording was read and analysed.</p>' if failures.empty else _table(failures, max_rows=1000)))
     versions = provenance.get("versions", {})
-    body.append('<h2 id="provenance">Provenance</h2>' + _kv([(k, v) for k, v in versions.items()])
+    run_facts = [(key, provenance.get(key, "")) for key in ("started", "finished", "python", "platform")]
+    body.append('<h2 id="provenance">Provenance</h2>' + _kv(run_facts + [(k, v) for k, v in versions.items()])
                 + "<details><summary>Configuration</summary><pre>" + html.escape(json.dumps(config, indent=2)) + "</pre></details>"
                 + "<details><summary>Input files (sha256)</summary>"
                 + _table(pd.DataFrame(sorted(provenance.get("inputs", {}).get("files", {}).items()), columns=["file", "sha256"]), max_rows=5000)

@@ -75,8 +75,9 @@ class StudyResult:
 class _MemoryCache(UnitCache):
     """The unit cache of a run without an output folder (nothing is reused between runs)."""
 
-    def __init__(self):
-        super().__init__(root=None)
+    def __init__(self):  # no folder: the base class's root is not used
+        self.root = None
+        self.hits, self.misses = {}, {}
         self._store: dict = {}
 
     def get(self, kind, key):
@@ -182,7 +183,7 @@ class _DaskExecutor:
         self._cluster = None
         if scheduler is not None:
             try:
-                self.client = Client(scheduler, timeout="10s")
+                self.client = Client(scheduler)  # the connect timeout of the Dask config (30 s by default)
             except (OSError, TimeoutError, ValueError) as error:
                 raise InputError("--scheduler", f"cannot connect to the Dask scheduler at {scheduler}: {error}") from None
             self.description = {"mode": "dask-scheduler", "scheduler": str(scheduler), "workers": None}
@@ -257,6 +258,20 @@ def _run_units(kind, units, function, *, executor, cache, progress, counts):
     return results
 
 
+def _study_unit(kind, key, compute, *, cache, progress, counts):
+    """One study-level unit (computed in this process): the cached value, or ``compute()`` cached."""
+    progress.stage(kind, 1)
+    value = cache.get(kind, key)
+    status = "cached"
+    if value is UnitCache.MISSING:
+        value = compute()
+        cache.put(kind, key, value)
+        status = "computed"
+    counts[kind][status] += 1
+    progress.advance(kind, "study", status)
+    return value
+
+
 # ---------------------------------------------------------------------------------------- run
 
 
@@ -329,6 +344,8 @@ def run_study(path, config=None, *, out=None, workers=None, scheduler=None, resu
         cache = UnitCache(out / "cache")
         if not resume:
             cache.clear()
+        for stale in out.rglob(".*.tmp"):  # half-written files of a killed run (never read)
+            stale.unlink(missing_ok=True)
     else:
         cache = _MemoryCache()
     progress = progress if isinstance(progress, Progress) else Progress(progress)
@@ -388,17 +405,9 @@ def _pipeline(root, relative, hashes, config, *, executor, cache, progress, coun
     activation_key = text_sha256("activations", stages.UNIT_VERSION,
                                  *sorted(units[i][1] for i, (rel, _, _) in enumerate(units) if rel in good),
                                  section_hash(config, "reading", "trials", "activations"))
-    progress.stage("activations", 1)
-    activations = cache.get("activations", activation_key)
-    if activations is UnitCache.MISSING:
-        activations = stages.study_activations({rel: str(relative[rel]) for rel in good},
-                                               {rel: good[rel]["trials"] for rel in good}, str(root), config)
-        cache.put("activations", activation_key, activations)
-        counts["activations"]["computed"] += 1
-        progress.advance("activations", "study", "computed")
-    else:
-        counts["activations"]["cached"] += 1
-        progress.advance("activations", "study", "cached")
+    activations = _study_unit("activations", activation_key, lambda: stages.study_activations(
+        {rel: str(relative[rel]) for rel in good}, {rel: good[rel]["trials"] for rel in good}, str(root), config),
+        cache=cache, progress=progress, counts=counts)
     for rel, reason in activations["failures"].items():
         failures.append({"file": rel, "stage": "activations", "reason": reason})
         good.pop(rel, None)
@@ -445,17 +454,8 @@ def _pipeline(root, relative, hashes, config, *, executor, cache, progress, coun
     # content of the tables they read and their own configuration sections
     analysis_key = text_sha256("analyses", stages.UNIT_VERSION, _table_hash(tables["activations"]),
                                _table_hash(tables["torques"]), section_hash(config, "correlations", "synergies", "submaximal"))
-    progress.stage("analyses", 1)
-    analyses = cache.get("analyses", analysis_key)
-    if analyses is UnitCache.MISSING:
-        analyses = stages.study_analyses(tables, config)
-        cache.put("analyses", analysis_key, analyses)
-        counts["analyses"]["computed"] += 1
-        progress.advance("analyses", "study", "computed")
-    else:
-        counts["analyses"]["cached"] += 1
-        progress.advance("analyses", "study", "cached")
-    analyses = dict(analyses)
+    analyses = dict(_study_unit("analyses", analysis_key, lambda: stages.study_analyses(tables, config),
+                                cache=cache, progress=progress, counts=counts))
     notes = [f"{name} not computed: {reason}" for name, reason in analyses.pop("failures", {}).items()]
     for note in notes:
         progress.warn(note)
@@ -484,12 +484,15 @@ def _write_outputs(out: Path, result: StudyResult) -> Path:
     figures_dir = out / "figures"
     figures_dir.mkdir(exist_ok=True)
     dpi = int(result.config["report"]["dpi"])
-    written = {}
+    written = set()
     for name, figure in result.figures.items():
-        written[name] = atomic_write_bytes(figures_dir / f"{name}.png", figure_png(figure, dpi=dpi))
+        written.add(atomic_write_bytes(figures_dir / f"{name}.png", figure_png(figure, dpi=dpi)))
     for rel, png in result.extras.get("localisation_png", {}).items():
         if png:
-            atomic_write_bytes(figures_dir / "localisation" / (rel.replace("/", "__") + ".png"), png)
+            written.add(atomic_write_bytes(figures_dir / "localisation" / (rel.replace("/", "__") + ".png"), png))
+    for old in figures_dir.rglob("*.png"):  # figures of an earlier run in this folder that this run did not draw
+        if old not in written:
+            old.unlink()
     extras = {k: v for k, v in result.extras.items() if k in ("cutoff_hz", "study", "notes")}
     atomic_write_json(out / "extras.json", extras)
     atomic_write_text(out / "config.toml", to_toml(result.config))

@@ -20,8 +20,8 @@ Units and what they depend on:
 
 from __future__ import annotations
 
-import functools
 import json
+import threading
 import time
 import traceback
 import zlib
@@ -208,9 +208,27 @@ def study_activations(files: dict[str, str], trials: dict[str, list[dict]], root
 # ----------------------------------------------------------------------------------------- trials
 
 
-@functools.lru_cache(maxsize=4)
+#: Knee models and fast evaluators built by this process, one set per thread: an OpenSim model
+#: carries one mutable State (knee angle, activations), so two units running at once in the threads
+#: of one Dask worker must not share a model (they would set each other's angle mid-computation).
+_PER_THREAD = threading.local()
+
+
+def _per_thread(kind: str, model_json: str, build):
+    cache = _PER_THREAD.__dict__.setdefault(kind, {})
+    if model_json not in cache:
+        if len(cache) >= 4:  # a few model configurations per thread at most
+            cache.pop(next(iter(cache)))
+        cache[model_json] = build()
+    return cache[model_json]
+
+
 def _knee_model(model_json: str):
-    """The knee model of a ``model`` config section, built once per process."""
+    """The knee model of a ``model`` config section, built once per process thread."""
+    return _per_thread("model", model_json, lambda: _build_knee_model(model_json))
+
+
+def _build_knee_model(model_json: str):
     options = json.loads(model_json)
     path = options.pop("path", "") or None
     if path:
@@ -222,9 +240,12 @@ def _knee_model(model_json: str):
     return build_knee_model(**_options(options))
 
 
-@functools.lru_cache(maxsize=4)
 def _torque_surface(model_json: str):
-    """The fast vectorised torque evaluator of the knee model (what the searches call)."""
+    """The fast vectorised torque evaluator of the knee model (what the searches call), per thread."""
+    return _per_thread("surface", model_json, lambda: _build_torque_surface(model_json))
+
+
+def _build_torque_surface(model_json: str):
     import synergysim.protocol as protocol
 
     for name in ("TorqueSurface", "StaticTorqueEvaluator", "TorqueEvaluator", "FastTorque"):
