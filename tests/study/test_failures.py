@@ -83,7 +83,7 @@ def test_unusable_study_folder_exits_2_in_one_line(tmp_path, layout, expected):
         study.mkdir()
     elif layout == "only notes":
         (study / "p1").mkdir(parents=True)
-        (study / "p1" / "notes.txt").write_text("no recordings here\n")
+        (study / "p1" / "README.md").write_text("no recordings here\n")
         (study / ".hidden.csv").write_text("time,RF\n0,0\n")
     elif layout == "a file":
         study.write_text("time,RF\n0,0\n")
