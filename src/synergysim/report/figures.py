@@ -16,19 +16,12 @@ import numpy as np
 from synergysim.recording import CANONICAL_MUSCLES
 
 
-class _Figures:
-    """Figures made without pyplot (no global registry, no GUI backend): freed when unreferenced."""
+def _subplots(*args, figsize, layout="constrained", **kwargs):
+    """A Figure and its axes, made without pyplot (no global registry, no GUI backend)."""
+    from matplotlib.figure import Figure
 
-    @staticmethod
-    def subplots(*args, figsize, layout="constrained", **kwargs):
-        from matplotlib.figure import Figure
-
-        figure = Figure(figsize=figsize, layout=layout)
-        return figure, figure.subplots(*args, **kwargs)
-
-
-def _pyplot():
-    return _Figures
+    figure = Figure(figsize=figsize, layout=layout)
+    return figure, figure.subplots(*args, **kwargs)
 
 
 def figure_png(figure, *, dpi: int = 80) -> bytes:
@@ -47,11 +40,10 @@ def activations_figure(activations):
     """Activation of each muscle against knee angle, one line per subject (mean over trials)."""
     if not len(activations):
         return None
-    plt = _pyplot()
     muscles = _muscles(activations)
     columns = min(4, max(1, len(muscles)))
     rows = int(np.ceil(len(muscles) / columns))
-    figure, axes = plt.subplots(rows, columns, figsize=(3.0 * columns, 2.4 * rows), sharex=True, sharey=True, squeeze=False)
+    figure, axes = _subplots(rows, columns, figsize=(3.0 * columns, 2.4 * rows), sharex=True, sharey=True, squeeze=False)
     for axis, muscle in zip(axes.flat, muscles):
         part = activations[activations["muscle"] == muscle]
         for subject, by_subject in part.groupby("subject", sort=True):
@@ -78,8 +70,7 @@ def correlations_figure(correlations):
     """Pearson r of each muscle's activation with knee angle, per subject and pooled (paper's Fig. 8)."""
     if not len(correlations):
         return None
-    plt = _pyplot()
-    figure, axis = plt.subplots(figsize=(7, 3.2))
+    figure, axis = _subplots(figsize=(7, 3.2))
     if len(correlations):
         muscles = _muscles(correlations)
         subjects = list(dict.fromkeys(correlations["subject"].astype(str)))
@@ -104,7 +95,6 @@ def torques_figure(torques, submaximal=None):
     """Knee torque of every trial, per subject and angle, sub-maximal trials marked (paper's Fig. 9)."""
     if not len(torques):
         return None
-    plt = _pyplot()
     method = torques["method"].iloc[0] if len(torques) else "static"
     data = torques[torques["method"] == method] if len(torques) else torques
     subjects = sorted(data["subject"].astype(str).unique()) if len(data) else []
@@ -112,7 +102,7 @@ def torques_figure(torques, submaximal=None):
     if submaximal is not None and len(submaximal) and "submaximal" in submaximal:
         for row in submaximal[submaximal["submaximal"].astype(bool)].itertuples():
             flagged.add((row.recording, int(row.trial)))
-    figure, axes = plt.subplots(1, max(1, len(subjects)), figsize=(3.6 * max(1, len(subjects)), 3.0), sharey=True, squeeze=False)
+    figure, axes = _subplots(1, max(1, len(subjects)), figsize=(3.6 * max(1, len(subjects)), 3.0), sharey=True, squeeze=False)
     for axis, subject in zip(axes[0], subjects):
         part = data[data["subject"].astype(str) == subject]
         angles = sorted(part["knee_angle_deg"].unique())
@@ -135,7 +125,6 @@ def natural_vs_evolved_figure(evolved, comparison, *, max_panels: int = 4):
     """Natural vs evolved activation per muscle for a few trials, with the torque each gives (Figs. 10-11)."""
     if not len(evolved) or not len(comparison):
         return None
-    plt = _pyplot()
     first_run = evolved[evolved["run"] == evolved["run"].min()] if len(evolved) else evolved
     keys = list(dict.fromkeys(zip(first_run["recording"], first_run["trial"]))) if len(first_run) else []
     # one trial per angle of the first subject (as the paper shows one subject at an angle), then others
@@ -147,7 +136,7 @@ def natural_vs_evolved_figure(evolved, comparison, *, max_panels: int = 4):
             seen_angles.add(angle)
         if len(chosen) == max_panels:
             break
-    figure, axes = plt.subplots(1, max(1, len(chosen)), figsize=(3.4 * max(1, len(chosen)), 3.0), sharey=True, squeeze=False)
+    figure, axes = _subplots(1, max(1, len(chosen)), figsize=(3.4 * max(1, len(chosen)), 3.0), sharey=True, squeeze=False)
     for axis, (recording, trial) in zip(axes[0], chosen):
         part = first_run[(first_run["recording"] == recording) & (first_run["trial"] == trial)]
         muscles = _muscles(part)
@@ -171,8 +160,7 @@ def similarity_figure(comparison):
     """Cosine similarity and Pearson r of natural vs evolved patterns against knee angle."""
     if not len(comparison):
         return None
-    plt = _pyplot()
-    figure, axes = plt.subplots(1, 2, figsize=(7, 2.8), sharex=True)
+    figure, axes = _subplots(1, 2, figsize=(7, 2.8), sharex=True)
     for axis, column, label in ((axes[0], "cosine_similarity", "cosine similarity"), (axes[1], "pearson_r", "Pearson r")):
         if len(comparison):
             for subject, part in comparison.groupby("subject", sort=True):
@@ -191,10 +179,9 @@ def synergies_figure(synergies, synergy_vaf=None, *, vaf_threshold: float | None
     """Synergy weights (NMF) of the pooled activation table, and VAF against the number of synergies."""
     if not len(synergies):
         return None
-    plt = _pyplot()
     pooled = synergies[synergies["scope"] == "pooled"]
     n = int(pooled["synergy"].max()) if len(pooled) else 0
-    figure, axes = plt.subplots(1, n + 1, figsize=(2.8 * n + 4.0, 3.0), squeeze=False, width_ratios=[1] * n + [1.4])
+    figure, axes = _subplots(1, n + 1, figsize=(2.8 * n + 4.0, 3.0), squeeze=False, width_ratios=[1] * n + [1.4])
     for index in range(1, n + 1):
         part = pooled[pooled["synergy"] == index]
         axes[0][index - 1].bar(part["muscle"], part["weight"], color="tab:green")
@@ -240,8 +227,7 @@ def vaf_axis(axis, synergy_vaf, *, vaf_threshold: float | None = None) -> None:
 
 def spectrum_figure(spectrum, cutoff_hz):
     """The spectrum averaged over all trials of the study, with the cut-off frequency (paper's Fig. 6)."""
-    plt = _pyplot()
-    figure, axis = plt.subplots(figsize=(6, 2.8))
+    figure, axis = _subplots(figsize=(6, 2.8))
     if spectrum is not None:
         frequencies = np.asarray(spectrum["frequencies_hz"], float)
         amplitude = np.asarray(spectrum["amplitude"], float)
@@ -324,8 +310,7 @@ def trial_localisation_figure(recording, localisation, *, max_points: int = 4000
 
     ``localisation`` is a :class:`synergysim.emg.trials.Localisation`; EMG in volts is drawn in mV.
     """
-    plt = _pyplot()
-    figure, axes = plt.subplots(3, 1, figsize=(8, 5.4), sharex=True, layout=None)
+    figure, axes = _subplots(3, 1, figsize=(8, 5.4), sharex=True, layout=None)
     times, freqs = np.asarray(localisation.times_s), np.asarray(localisation.frequencies_hz)
     power = np.asarray(localisation.spectrogram)
     axes[0].imshow(10 * np.log10(power + np.finfo(float).tiny), origin="lower", aspect="auto", cmap="viridis",
