@@ -20,11 +20,11 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-from synergysim.emg.features import frequency_weighted_amplitude, moving_rms, window_rms
+from synergysim.emg.features import frequency_weighted_amplitude, frequency_weighted_curve, moving_rms, window_rms
 from synergysim.emg.filters import SENIAM_BAND_HZ, ENVELOPE_CUTOFF_HZ, band_edges, linear_envelope, remove_dc
 from synergysim.emg.normalise import clipping_summary, normalise_table
 from synergysim.emg.quality import recording_quality
-from synergysim.emg.spectrum import CutoffResult, average_spectrum, cutoff_frequency
+from synergysim.emg.spectrum import CutoffResult, cutoff_frequency, mean_of_spectrum_sums, spectrum_sum
 from synergysim.emg.trials import PAPER_N_TRIALS, Localisation, Trial, locate_recording_activity
 from synergysim.errors import InputError, check_option
 
@@ -158,6 +158,10 @@ def compute_activations(
 ) -> ActivationResult:
     """Activations per muscle per trial of a study (or of recordings), by the paper's or the standard method.
 
+    The work is done recording by recording (:func:`recording_activity`: quality, trials, the
+    spectrum's share and the features) and then over the study (:func:`combine_activities`: the
+    cut-off, the features at it, the normalisation), so a study need not hold its signals at once.
+
     Parameters
     ----------
     recordings : Study, Recording or list of Recording
@@ -201,18 +205,10 @@ def compute_activations(
     -------
     ActivationResult
     """
-    check_option("method", method, METHODS)
-    check_option("scope", scope, ("subject", "recording", "trial"))
-    if reference_muscle == "default":
-        reference_muscle = "RF" if method == "paper" else None
-    elif reference_muscle is not None:
-        from synergysim.recording import canonical_muscle_name
-
-        if not isinstance(reference_muscle, str) or not reference_muscle.strip():
-            raise InputError("reference_muscle", f"expected a muscle name or None, got {reference_muscle!r}")
-        reference_muscle = canonical_muscle_name(reference_muscle) or reference_muscle.strip()
-    if not isinstance(clip, (bool, np.bool_)):
-        raise InputError("clip", f"expected True or False, got {clip!r}")
+    options = activation_options(
+        method=method, n_trials=n_trials, muscles=muscles, cutoff_hz=cutoff_hz, low_hz=low_hz, n_bins=n_bins, n_sd=n_sd,
+        reference_muscle=reference_muscle, clip=clip, scope=scope, mvc=mvc, band_hz=band_hz, envelope_hz=envelope_hz,
+        order=order, window_s=window_s, localisation=localisation, quality=quality)
     unread = list(getattr(recordings, "failures", None) or [])  # a Study's files that could not be read
     study_root = recordings
     recordings = _as_recordings(recordings)
@@ -223,11 +219,7 @@ def compute_activations(
             raise InputError("trials", "a list of trials fits one recording; give a dict recording id -> trials")
         trials = {recording_id(recordings[0], 0): trials}
     trials = dict(trials or {})
-    notes: list[str] = [f"{source}: not read ({reason}); it adds no rows" for source, reason in unread]
-    found_trials: dict[str, list[Trial]] = {}
-    localisations: dict[str, Localisation] = {}
-    quality_rows = []
-    work = []  # (id, recording, used muscles, trials, flags)
+    parts = []
     ids_seen: dict[str, int] = {}
     for index, recording in enumerate(recordings):
         rid = recording_id(recording, index)
@@ -236,102 +228,202 @@ def compute_activations(
             rid = f"{rid}#{ids_seen[rid]}"
         else:
             ids_seen[rid] = 1
-        used = list(recording.muscles if muscles is None else muscles)
-        recording.require_muscles(used)
-        notes.extend(f"{rid}: warning: {text}" for text in recording.warnings)
-        flags = recording_quality(recording, **(quality or {}))
-        flags.insert(0, "recording", rid)
-        quality_rows.append(flags)
-        flag_of = dict(zip(flags["muscle"], flags["flag"]))
-        for muscle in used:
-            if flag_of[muscle] != "ok":
-                notes.append(f"{rid}: channel {muscle} is {flag_of[muscle]}")
-        if rid in trials:
-            rec_trials = list(trials[rid])
-            for trial in rec_trials:
-                if trial.start_s >= recording.duration_s or trial.end_s <= 0:
-                    raise InputError(rid, f"given trial {trial.index} ({trial.start_s:g}-{trial.end_s:g} s) lies outside the "
-                                          f"{recording.duration_s:g} s recording")
-                first, last = _trial_samples(trial, recording.rate_hz, recording.n_samples)
-                if last - first < MIN_TRIAL_SAMPLES:
-                    raise InputError(rid, f"given trial {trial.index} ({trial.start_s:g}-{trial.end_s:g} s) holds "
-                                          f"{last - first} samples, fewer than the {MIN_TRIAL_SAMPLES} a spectrum or "
-                                          "an RMS needs")
-        else:
-            good = [m for m in used if flag_of[m] != "flat"]
-            if not good:
-                notes.append(f"{rid}: every channel is flat; no trials")
-                rec_trials = []
-            else:
-                found = locate_recording_activity(recording, n_trials=n_trials, muscles=good, **(localisation or {}))
-                localisations[rid] = found
-                rec_trials = found.trials
-                notes.extend(f"{rid}: {note}" for note in found.notes)
-        if not rec_trials:
-            notes.append(f"{rid}: no trials found; the recording adds no rows")
-        found_trials[rid] = rec_trials
-        work.append((rid, recording, used, rec_trials, flag_of))
+        parts.append(recording_activity(recording, rid, options, trials=trials.get(rid)))
+    notes = [f"{source}: not read ({reason}); it adds no rows" for source, reason in unread]
+    where = getattr(study_root, "root", None) or "recordings"
+    return combine_activities(parts, options, notes=notes, where=where)
 
-    if not any(rec_trials for _, _, _, rec_trials, _ in work):
-        _raise_no_trial(work, localisations, study_root, given=set(trials))
-    cutoff = None
-    features: dict[tuple[str, int, str], float] = {}
-    if method == "paper":
-        segments, rates = [], []
-        prepared = []
-        for rid, recording, used, rec_trials, flag_of in work:
-            emg = remove_dc(np.vstack([recording.channel(m) for m in used]))
-            prepared.append(emg)
-            for trial in rec_trials:
-                first, last = _trial_samples(trial, recording.rate_hz, recording.n_samples)
-                for row, muscle in enumerate(used):
-                    if flag_of[muscle] != "flat" and last - first >= MIN_TRIAL_SAMPLES:
-                        segments.append(emg[row, first:last])
-                        rates.append(recording.rate_hz)
-        if cutoff_hz is None:
-            if not segments:
-                where = work[0][0] if len(work) == 1 else getattr(study_root, "root", None) or "recordings"
-                raise InputError(where, "no trial holds a usable (not flat) channel, so no cut-off frequency can be "
-                                 "computed")
-            freqs, amplitude = average_spectrum(segments, rates)
-            cutoff = cutoff_frequency(freqs, amplitude, n_bins=n_bins, n_sd=n_sd, low_hz=low_hz)
-            cutoff_hz = cutoff.cutoff_hz
-            if cutoff.note:
-                notes.append(f"cut-off: {cutoff.note}")
-        for (rid, recording, used, rec_trials, flag_of), emg in zip(work, prepared):
-            for trial in rec_trials:
-                first, last = _trial_samples(trial, recording.rate_hz, recording.n_samples)
-                values = frequency_weighted_amplitude(emg[:, first:last], recording.rate_hz, cutoff_hz=cutoff_hz, low_hz=low_hz)
-                for muscle, value in zip(used, values):
-                    features[(rid, trial.index, muscle)] = float(value)
-    else:
-        for rid, recording, used, rec_trials, flag_of in work:
-            if not rec_trials:
-                continue
-            low, high, note = band_edges(recording.rate_hz, *band_hz)
-            if note:
-                notes.append(f"{rid}: {note}")
-            envelope = linear_envelope(np.vstack([recording.channel(m) for m in used]), recording.rate_hz,
-                                       band_hz=(low, high), envelope_hz=envelope_hz, order=order)
-            for trial in rec_trials:
-                values = window_rms(envelope, recording.rate_hz, start_s=trial.start_s, end_s=trial.end_s, window_s=window_s)
-                for muscle, value in zip(used, values):
-                    features[(rid, trial.index, muscle)] = float(value)
 
-    rows = []
-    for rid, recording, used, rec_trials, flag_of in work:
+#: Options of :func:`compute_activations` besides the recordings and the trials.
+ACTIVATION_OPTIONS = ("method", "n_trials", "muscles", "cutoff_hz", "low_hz", "n_bins", "n_sd", "reference_muscle",
+                      "clip", "scope", "mvc", "band_hz", "envelope_hz", "order", "window_s", "localisation", "quality")
+
+
+def activation_options(**options) -> dict:
+    """The options of :func:`compute_activations` checked and completed with its defaults (the
+    ``reference_muscle`` default resolved by method, a muscle name made canonical): what
+    :func:`recording_activity` and :func:`combine_activities` take. InputError naming an unknown
+    or unusable option."""
+    unknown = sorted(set(options) - set(ACTIVATION_OPTIONS))
+    if unknown:
+        raise InputError(unknown[0], f"not an option of the activations (options: {', '.join(ACTIVATION_OPTIONS)})")
+    values = {"method": "paper", "n_trials": PAPER_N_TRIALS, "muscles": None, "cutoff_hz": None, "low_hz": 20.0,
+              "n_bins": 50, "n_sd": 1.0, "reference_muscle": "default", "clip": True, "scope": "subject", "mvc": None,
+              "band_hz": SENIAM_BAND_HZ, "envelope_hz": ENVELOPE_CUTOFF_HZ, "order": 4, "window_s": None,
+              "localisation": None, "quality": None, **options}
+    check_option("method", values["method"], METHODS)
+    check_option("scope", values["scope"], ("subject", "recording", "trial"))
+    reference = values["reference_muscle"]
+    if reference == "default":
+        reference = "RF" if values["method"] == "paper" else None
+    elif reference is not None:
+        from synergysim.recording import canonical_muscle_name
+
+        if not isinstance(reference, str) or not reference.strip():
+            raise InputError("reference_muscle", f"expected a muscle name or None, got {reference!r}")
+        reference = canonical_muscle_name(reference) or reference.strip()
+    values["reference_muscle"] = reference
+    if not isinstance(values["clip"], (bool, np.bool_)):
+        raise InputError("clip", f"expected True or False, got {values['clip']!r}")
+    return values
+
+
+@dataclass
+class RecordingActivity:
+    """One recording's share of :func:`compute_activations`, without its signals (small, picklable).
+
+    ``rid`` its id in the tables; ``subject``, ``knee_angle_deg``, ``position``; ``muscles`` the
+    channels analysed; ``trials`` (given or localised); ``flags`` muscle -> quality flag and
+    ``quality`` its rows of the quality table; ``notes`` (warnings, flags, localisation);
+    ``localisation`` (None when the trials were given, or dropped); ``rate_hz``; ``spectrum`` its
+    share of the averaged spectrum (:func:`~synergysim.emg.spectrum.spectrum_sum`; paper method
+    without a given cut-off); ``features`` (trial, muscle) -> feature when known here (a given
+    cut-off, the standard method), else ``curves`` trial -> (muscles, cut-offs) the paper's
+    feature at every whole-Hz cut-off (:func:`~synergysim.emg.features.frequency_weighted_curve`);
+    ``advice`` why it has no trial and what to do (when it has none).
+    """
+
+    rid: str
+    subject: str | None
+    knee_angle_deg: float | None
+    position: str | None
+    muscles: list[str]
+    trials: list[Trial]
+    flags: dict[str, str]
+    quality: pd.DataFrame
+    notes: list[str]
+    rate_hz: float
+    localisation: Localisation | None = None
+    spectrum: tuple | None = None
+    features: dict = field(default_factory=dict)
+    curves: dict = field(default_factory=dict)
+    advice: str | None = None
+
+
+def recording_activity(recording, rid: str, options: dict, *, trials=None) -> RecordingActivity:
+    """The per-recording part of :func:`compute_activations` (``options`` from
+    :func:`activation_options`; ``trials`` the given trials, else localised): the channels' quality,
+    the trials, and the features or what gives them once the study's cut-off is known.
+
+    InputError (naming the recording) for a muscle not recorded or a given trial outside it.
+    """
+    method, low_hz = options["method"], float(options["low_hz"])
+    used = list(recording.muscles if options["muscles"] is None else options["muscles"])
+    recording.require_muscles(used)
+    notes = [f"{rid}: warning: {text}" for text in recording.warnings]
+    quality = recording_quality(recording, **(options["quality"] or {}))
+    quality.insert(0, "recording", rid)
+    flag_of = dict(zip(quality["muscle"], quality["flag"]))
+    for muscle in used:
+        if flag_of[muscle] != "ok":
+            notes.append(f"{rid}: channel {muscle} is {flag_of[muscle]}")
+    found = None
+    if trials is not None:
+        rec_trials = list(trials)
         for trial in rec_trials:
-            for muscle in used:
-                value = features[(rid, trial.index, muscle)]
+            if trial.start_s >= recording.duration_s or trial.end_s <= 0:
+                raise InputError(rid, f"given trial {trial.index} ({trial.start_s:g}-{trial.end_s:g} s) lies outside the "
+                                      f"{recording.duration_s:g} s recording")
+            first, last = _trial_samples(trial, recording.rate_hz, recording.n_samples)
+            if last - first < MIN_TRIAL_SAMPLES:
+                raise InputError(rid, f"given trial {trial.index} ({trial.start_s:g}-{trial.end_s:g} s) holds "
+                                      f"{last - first} samples, fewer than the {MIN_TRIAL_SAMPLES} a spectrum or "
+                                      "an RMS needs")
+    else:
+        good = [m for m in used if flag_of[m] != "flat"]
+        if not good:
+            notes.append(f"{rid}: every channel is flat; no trials")
+            rec_trials = []
+        else:
+            found = locate_recording_activity(recording, n_trials=options["n_trials"], muscles=good,
+                                              **(options["localisation"] or {}))
+            rec_trials = found.trials
+            notes.extend(f"{rid}: {note}" for note in found.notes)
+    activity = RecordingActivity(rid, recording.subject, recording.knee_angle_deg, recording.position, used,
+                                 list(rec_trials), flag_of, quality, notes, float(recording.rate_hz), found)
+    if not rec_trials:
+        notes.append(f"{rid}: no trials found; the recording adds no rows")
+        activity.advice = _no_trial_advice(recording, found, given=trials is not None)
+        return activity
+    rate = recording.rate_hz
+    if method == "paper":
+        emg = remove_dc(np.vstack([recording.channel(m) for m in used]))
+        segments = []
+        for trial in rec_trials:
+            first, last = _trial_samples(trial, rate, recording.n_samples)
+            part = emg[:, first:last]
+            for row, muscle in enumerate(used):
+                if flag_of[muscle] != "flat" and last - first >= MIN_TRIAL_SAMPLES:
+                    segments.append(part[row])
+            if options["cutoff_hz"] is not None:
+                values = frequency_weighted_amplitude(part, rate, cutoff_hz=options["cutoff_hz"], low_hz=low_hz)
+                activity.features.update({(trial.index, m): float(v) for m, v in zip(used, values)})
+            else:
+                activity.curves[trial.index] = frequency_weighted_curve(part, rate, low_hz=low_hz)[1]
+        if options["cutoff_hz"] is None:
+            activity.spectrum = spectrum_sum(segments, rate)
+    else:
+        low, high, note = band_edges(rate, *options["band_hz"])
+        if note:
+            notes.append(f"{rid}: {note}")
+        envelope = linear_envelope(np.vstack([recording.channel(m) for m in used]), rate, band_hz=(low, high),
+                                   envelope_hz=options["envelope_hz"], order=options["order"])
+        for trial in rec_trials:
+            values = window_rms(envelope, rate, start_s=trial.start_s, end_s=trial.end_s, window_s=options["window_s"])
+            activity.features.update({(trial.index, m): float(v) for m, v in zip(used, values)})
+    return activity
+
+
+def combine_activities(parts, options: dict, *, notes=(), where="recordings") -> ActivationResult:
+    """The study-wide part of :func:`compute_activations` from every recording's
+    :class:`RecordingActivity` (in the tables' order): the paper's cut-off on the spectrum averaged
+    over all trial segments, each trial's features at it, and the normalisation per subject (or
+    ``scope``). ``notes`` come first in the result's notes; ``where`` names the study in errors.
+    """
+    parts = list(parts)
+    method, reference_muscle, scope, clip = options["method"], options["reference_muscle"], options["scope"], options["clip"]
+    low_hz = float(options["low_hz"])
+    notes = list(notes)
+    for part in parts:
+        notes.extend(part.notes)
+    if not any(part.trials for part in parts):
+        first = parts[0]
+        if len(parts) == 1:
+            raise InputError(first.rid, first.advice)
+        raise InputError(where, f"none of the {len(parts)} recordings gave a trial (the first, {first.rid}: {first.advice})")
+    cutoff = None
+    cutoff_hz = options["cutoff_hz"]
+    if method == "paper" and cutoff_hz is None:
+        sums = [part.spectrum for part in parts if part.spectrum is not None]
+        if not any(n for _, _, n in sums):
+            where_ = parts[0].rid if len(parts) == 1 else where
+            raise InputError(where_, "no trial holds a usable (not flat) channel, so no cut-off frequency can be computed")
+        freqs, amplitude = mean_of_spectrum_sums(sums)
+        cutoff = cutoff_frequency(freqs, amplitude, n_bins=options["n_bins"], n_sd=options["n_sd"], low_hz=low_hz)
+        cutoff_hz = cutoff.cutoff_hz
+        if cutoff.note:
+            notes.append(f"cut-off: {cutoff.note}")
+        if not cutoff_hz > low_hz:  # as frequency_weighted_amplitude says of a given cut-off
+            raise InputError("cutoff_hz", f"cut-off {cutoff_hz} Hz must be above the low edge {low_hz} Hz")
+        column = int(round(cutoff_hz))  # the cut-off is a whole Hz of the averaged spectrum's grid
+        for part in parts:
+            for trial_index, curve in part.curves.items():
+                part.features.update({(trial_index, m): float(v) for m, v in zip(part.muscles, curve[:, column])})
+    rows = []
+    for part in parts:
+        for trial in part.trials:
+            for muscle in part.muscles:
                 rows.append({
-                    "recording": rid, "subject": recording.subject, "knee_angle_deg": recording.knee_angle_deg,
-                    "position": recording.position, "trial": trial.index, "start_s": trial.start_s,
+                    "recording": part.rid, "subject": part.subject, "knee_angle_deg": part.knee_angle_deg,
+                    "position": part.position, "trial": trial.index, "start_s": trial.start_s,
                     "end_s": trial.end_s, "centre_s": trial.centre_s, "muscle": muscle,
-                    "feature": np.nan if flag_of[muscle] == "flat" else value, "flag": flag_of[muscle],
+                    "feature": np.nan if part.flags[muscle] == "flat" else part.features[(trial.index, muscle)],
+                    "flag": part.flags[muscle],
                 })
     table = pd.DataFrame(rows, columns=[c for c in TABLE_COLUMNS if c not in ("reference", "activation", "method")])
-    references = _mvc_references(mvc, method=method, band_hz=band_hz, envelope_hz=envelope_hz, order=order,
-                                 window_s=window_s, muscles=muscles)
+    mvc = options["mvc"]
+    references = _mvc_references(mvc, method=method, band_hz=options["band_hz"], envelope_hz=options["envelope_hz"],
+                                 order=options["order"], window_s=options["window_s"], muscles=options["muscles"])
     if reference_muscle is not None and mvc is None and scope != "trial" and reference_muscle not in set(table["muscle"]):
         recorded = ", ".join(dict.fromkeys(table["muscle"]))
         raise InputError("reference_muscle", f"the reference muscle {reference_muscle} was not recorded (muscles: "
@@ -342,8 +434,7 @@ def compute_activations(
     for rid in dict.fromkeys(unreferenced["recording"]):
         notes.append(f"{rid}: no usable reference ({reference_muscle or 'the muscle'} flat in all the subject's "
                      "trials?); its activations are NaN")
-    no_subject = sorted({rid for rid, recording, *_ in work if recording.subject is None})
-    for rid in no_subject:
+    for rid in sorted({part.rid for part in parts if part.subject is None}):
         notes.append(f"{rid}: no subject: normalised on its own (its own subject)")
     clipping = clipping_summary(table)
     against = f"its ratio to {reference_muscle}" if reference_muscle else "its ratio to its reference"
@@ -363,34 +454,30 @@ def compute_activations(
                          "so none is clipped")
     table["method"] = method
     table = table[TABLE_COLUMNS]
-    quality_table = pd.concat(quality_rows, ignore_index=True)
-    params = {"method": method, "n_trials": n_trials, "cutoff_hz": cutoff_hz, "low_hz": low_hz,
-              "reference_muscle": reference_muscle, "clip": bool(clip), "scope": scope, "band_hz": tuple(band_hz),
-              "envelope_hz": envelope_hz, "order": order, "window_s": window_s}
-    return ActivationResult(table, method, cutoff_hz if method == "paper" else None, found_trials, quality_table,
-                            cutoff, localisations, notes, params, clipping)
+    quality_table = pd.concat([part.quality for part in parts], ignore_index=True)
+    params = {"method": method, "n_trials": options["n_trials"], "cutoff_hz": cutoff_hz, "low_hz": low_hz,
+              "reference_muscle": reference_muscle, "clip": bool(clip), "scope": scope,
+              "band_hz": tuple(options["band_hz"]), "envelope_hz": options["envelope_hz"], "order": options["order"],
+              "window_s": options["window_s"]}
+    localisations = {part.rid: part.localisation for part in parts if part.localisation is not None}
+    return ActivationResult(table, method, cutoff_hz if method == "paper" else None,
+                            {part.rid: part.trials for part in parts}, quality_table, cutoff, localisations, notes,
+                            params, clipping)
 
 
-def _raise_no_trial(work, localisations, study_root, *, given=frozenset()):
-    """InputError: no recording gave a trial; says why and what to do (``--times`` / ``--event``)."""
+def _no_trial_advice(recording, found, *, given: bool) -> str:
+    """Why a recording gave no trial and what to do (``--times`` / ``--event``)."""
     from synergysim.emg.trials import no_trial_advice
 
-    first_id, first_recording = work[0][0], work[0][1]
-    found = localisations.get(first_id)
-    if first_id in given:
-        advice = ("no trial found: the given trials (trials=, --times, --event) hold none for this recording; "
-                  "check the table's recording column or the event name")
-    elif found is not None and found.notes and found.notes[-1].startswith("no trial found"):
-        advice = found.notes[-1]
-    elif found is not None:
-        advice = no_trial_advice(first_recording, found)
-    else:
-        advice = ("no trial found: every channel is flat. Give the trials: --times trials.csv (start_s, end_s) or "
-                  "--event NAME (trials= in Python)")
-    if len(work) == 1:
-        raise InputError(first_id, advice)
-    where = getattr(study_root, "root", None) or "recordings"
-    raise InputError(where, f"none of the {len(work)} recordings gave a trial (the first, {first_id}: {advice})")
+    if given:
+        return ("no trial found: the given trials (trials=, --times, --event) hold none for this recording; "
+                "check the table's recording column or the event name")
+    if found is not None and found.notes and found.notes[-1].startswith("no trial found"):
+        return found.notes[-1]
+    if found is not None:
+        return no_trial_advice(recording, found)
+    return ("no trial found: every channel is flat. Give the trials: --times trials.csv (start_s, end_s) or "
+            "--event NAME (trials= in Python)")
 
 
 def _mvc_references(mvc, *, method, band_hz, envelope_hz, order, window_s, muscles):

@@ -45,6 +45,25 @@ def frequency_weighted_amplitude(segment: np.ndarray, rate_hz: float, *, cutoff_
     return np.sum(freqs[keep] * amplitude[..., keep], axis=-1) * df
 
 
+def frequency_weighted_curve(segment: np.ndarray, rate_hz: float, *, low_hz: float = 20.0,
+                             resolution_hz: float = 1.0):
+    """:func:`frequency_weighted_amplitude` at every cut-off of the grid 0, 1, 2 ... Hz up to the
+    Nyquist frequency (the grid the study's cut-off is chosen on, :func:`~synergysim.emg.spectrum.spectrum_sum`).
+
+    What a recording keeps of a trial so that the feature can be taken once the study-wide
+    cut-off is known, without the signal. Returns ``(cutoffs_hz, F)`` with F of shape
+    (n_channels, n_cutoffs) (or (n_cutoffs,) for one segment); F is 0 below ``low_hz``. A running
+    sum, so it equals the direct sum up to rounding (``tests/emg/test_streamed_activations.py``).
+    """
+    segment = np.asarray(segment, dtype=float)
+    freqs, amplitude = amplitude_spectrum(segment, rate_hz)
+    weighted = np.where(freqs >= low_hz, freqs, 0.0) * amplitude
+    running = np.cumsum(weighted, axis=-1) * (rate_hz / segment.shape[-1])
+    cutoffs = np.arange(0.0, float(rate_hz) / 2 + resolution_hz / 2, resolution_hz)
+    last = np.searchsorted(freqs, cutoffs, side="right") - 1  # the last bin at or below each cut-off
+    return cutoffs, np.where(cutoffs >= low_hz, running[..., last], 0.0)
+
+
 def window_rms(signal: np.ndarray, rate_hz: float, *, start_s: float, end_s: float,
                window_s: float | None = 1.0) -> np.ndarray:
     """RMS of ``signal`` (1-D or channels x samples) over the central ``window_s`` of [start, end].

@@ -96,6 +96,42 @@ def average_spectrum(segments, rates_hz, *, resolution_hz: float = 1.0, max_hz: 
     return grid, total / len(segments)
 
 
+def spectrum_sum(segments, rate_hz: float, *, resolution_hz: float = 1.0):
+    """The sum of the amplitude spectra of segments of one rate on the grid 0, 1, 2 ... Hz up to
+    its Nyquist frequency: one recording's share of :func:`average_spectrum`, so that the study's
+    average can be accumulated recording by recording (:func:`mean_of_spectrum_sums`).
+
+    Returns ``(frequencies_hz, total (V/√Hz summed over segments), n_segments)``.
+    """
+    grid = np.arange(0.0, float(rate_hz) / 2 + resolution_hz / 2, resolution_hz)
+    total = np.zeros_like(grid)
+    n = 0
+    for segment in segments:
+        freqs, amplitude = amplitude_spectrum(segment, rate_hz)
+        total += np.interp(grid, freqs, amplitude)
+        n += 1
+    return grid, total, n
+
+
+def mean_of_spectrum_sums(sums):
+    """The average spectrum of :func:`average_spectrum` from per-recording :func:`spectrum_sum`
+    results ``[(frequencies_hz, total, n_segments), ...]``: their grids cut to the lowest Nyquist
+    frequency (the grids share their points), summed and divided by the number of segments.
+
+    Equal to :func:`average_spectrum` of all the segments up to the order of the additions
+    (``tests/emg/test_streamed_activations.py``).
+    """
+    sums = [(f, t, n) for f, t, n in sums if n]
+    if not sums:
+        raise InputError("segments", "no trial segments to average (were any trials found?)")
+    size = min(len(f) for f, _, _ in sums)
+    grid = sums[[len(f) for f, _, _ in sums].index(size)][0]
+    total = np.zeros(size)
+    for _, part, _ in sums:
+        total += part[:size]
+    return grid, total / sum(n for _, _, n in sums)
+
+
 def _binomial_fit(counts: np.ndarray):
     from scipy.optimize import minimize_scalar
     from scipy.stats import binom
