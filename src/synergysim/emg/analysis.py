@@ -110,18 +110,73 @@ def flag_submaximal(table: pd.DataFrame, *, value: str | None = None, muscles=QU
 
 
 def activation_matrix(table: pd.DataFrame, *, value: str = "activation", muscles=None,
-                      index=("recording", "trial")) -> pd.DataFrame:
+                      index=("recording", "trial"), subject=None, order: str = "table", sort: bool = False,
+                      duplicates: str = "mean", dropna: bool = True) -> pd.DataFrame:
     """The long table as a wide matrix: one row per trial, one column per muscle (for NMF).
 
-    Rows with any NaN (a flat channel) are dropped.
+    Parameters
+    ----------
+    table : DataFrame
+        Long activation table: the ``index`` columns, ``muscle`` and ``value`` (and ``subject``
+        when ``subject`` is given).
+    value : str, default="activation"
+        The column that fills the matrix (activations in [0, 1]).
+    muscles : sequence of str, optional
+        These columns in this order (InputError if one has no value in the table); default: every
+        muscle with at least one value, in the order ``order`` gives.
+    index : sequence of str, default=("recording", "trial")
+        The columns that name one row (a trial); rows whose key has a NaN are left out.
+    subject : optional
+        Only this subject's rows (``table["subject"] == subject``); default: every row.
+    order : {"table", "canonical"}, default="table"
+        Column order when ``muscles`` is not given: as first seen in the table, or the canonical
+        muscles first in the order RF VL VM ST BF MG TA
+        (:data:`synergysim.recording.CANONICAL_MUSCLES`), then the others sorted by name.
+    sort : bool, default=False
+        Rows sorted by ``index``; otherwise in the order first seen in the table.
+    duplicates : {"mean", "first"}, default="mean"
+        What one trial and muscle with several rows gets: their mean, or the first that is not NaN
+        (NaN values are skipped either way).
+    dropna : bool, default=True
+        Drop the rows with any NaN (a flat channel, a muscle missing from a trial).
+
+    Returns
+    -------
+    DataFrame indexed by ``index``, one column per muscle (columns named ``muscle``).
+
+    Examples
+    --------
+    >>> table = pd.DataFrame({"recording": ["a", "a", "b", "b"], "trial": [1, 1, 1, 1],
+    ...                       "muscle": ["TA", "RF", "TA", "RF"], "activation": [0.1, 0.9, 0.2, 0.8]})
+    >>> activation_matrix(table, order="canonical").to_numpy().tolist()
+    [[0.9, 0.1], [0.8, 0.2]]
     """
-    _require_columns(table, [*index, "muscle", value])
-    wide = table.pivot_table(index=list(index), columns="muscle", values=value, aggfunc="mean", sort=False)
-    order = list(dict.fromkeys(table["muscle"])) if muscles is None else list(muscles)
-    missing = [m for m in order if m not in wide.columns]
-    if missing:
-        raise InputError("muscles", f"not in the table: {', '.join(missing)}")
-    return wide[order].dropna()
+    from synergysim.errors import check_option
+    from synergysim.recording import CANONICAL_MUSCLES
+
+    check_option("order", order, ("table", "canonical"))
+    check_option("duplicates", duplicates, ("mean", "first"))
+    _require_columns(table, [*index, "muscle", value, *(["subject"] if subject is not None else [])])
+    if subject is not None:
+        table = table[table["subject"] == subject]
+    wide = table.pivot_table(index=list(index), columns="muscle", values=value, aggfunc=duplicates, sort=False)
+    if muscles is not None:
+        columns = list(muscles)
+        missing = [m for m in columns if m not in wide.columns]
+        if missing:
+            raise InputError("muscles", f"not in the table: {', '.join(map(str, missing))}")
+    else:
+        seen = [m for m in dict.fromkeys(table["muscle"]) if m in wide.columns]
+        columns = seen if order == "table" else (
+            [m for m in CANONICAL_MUSCLES if m in seen] + sorted(m for m in seen if m not in CANONICAL_MUSCLES))
+    wide = wide[columns]
+    if sort:
+        wide = wide.sort_index()
+    else:  # the groupby behind pivot_table orders each key column on its own: restore the rows' order
+        seen = table[list(index)].drop_duplicates()
+        keys = pd.MultiIndex.from_frame(seen) if len(index) > 1 else pd.Index(seen[index[0]])
+        wide = wide.reindex(keys[keys.isin(wide.index)])
+    return wide.dropna() if dropna else wide
 
 
 def envelope_matrix(recording, *, trials=None, step_s: float = 0.02, normalise: bool = True,

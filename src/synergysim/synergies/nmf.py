@@ -7,6 +7,7 @@ scaled to unit norm), ``C`` (n_samples, n_synergies) their activation coefficien
 
 from __future__ import annotations
 
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -65,23 +66,50 @@ def fit_nmf(X, n_synergies: int, *, n_restarts: int = 10, random_state: int = 0,
         raise InputError("n_synergies", f"must be 1 to {X.shape[1]} (the number of muscles), got {n_synergies}")
     if n_restarts < 1:
         raise InputError("n_restarts", f"must be at least 1, got {n_restarts}")
+    best = None
+    with fitting():
+        for restart in range(n_restarts):
+            fit = nmf_once(X, int(n_synergies), init="random", random_state=random_state + restart,
+                           max_iter=max_iter, tol=tol)
+            if best is None or fit[0] < best[0]:
+                best = fit
+    return nmf_result(X, *best)
+
+
+@contextmanager
+def fitting():
+    """The setting every NMF fit runs in: one BLAS thread (muscle matrices are small, 7 columns:
+    threads cost more than they save) and scikit-learn's ConvergenceWarning silenced (a fit that
+    reaches ``max_iter`` is still a fit; restarts and the error decide which one is kept)."""
     import warnings
 
-    from sklearn.decomposition import NMF
     from sklearn.exceptions import ConvergenceWarning
     from threadpoolctl import threadpool_limits
 
-    best = None
-    # muscle matrices are small (7 columns): threads cost more than they save
     with threadpool_limits(limits=1), warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
-        for restart in range(n_restarts):
-            model = NMF(n_components=int(n_synergies), init="random", random_state=random_state + restart,
-                        max_iter=max_iter, tol=tol)
-            C = model.fit_transform(X)
-            if best is None or model.reconstruction_err_ < best[0]:
-                best = (model.reconstruction_err_, C, model.components_)
-    error, C, W = best
+        yield
+
+
+def nmf_once(X: np.ndarray, n_synergies: int, *, init: str, random_state: int, max_iter: int, tol: float,
+             coefficients=None, weights=None) -> tuple[float, np.ndarray, np.ndarray]:
+    """One scikit-learn NMF fit (coordinate descent) of a checked X: ``(error, C, W)``.
+
+    ``init`` is scikit-learn's ("random", "nndsvd", ...); "custom" starts from ``coefficients``
+    (n_samples, k) and ``weights`` (k, n_muscles). Run it inside :func:`fitting`.
+    """
+    from sklearn.decomposition import NMF
+
+    model = NMF(n_components=int(n_synergies), init=init, random_state=random_state, max_iter=max_iter, tol=tol)
+    if init == "custom":
+        C = model.fit_transform(X, W=coefficients, H=weights)
+    else:
+        C = model.fit_transform(X)
+    return float(model.reconstruction_err_), C, model.components_
+
+
+def nmf_result(X: np.ndarray, error: float, C: np.ndarray, W: np.ndarray) -> NMFResult:
+    """The :class:`NMFResult` of one fit: W's rows scaled to unit norm (C scaled inversely)."""
     norms = np.linalg.norm(W, axis=1)
     norms[norms == 0] = 1.0
     W, C = W / norms[:, None], C * norms[None, :]
