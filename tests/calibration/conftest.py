@@ -31,15 +31,15 @@ def study_tables(torque_study) -> dict[str, pd.DataFrame]:
 
     folder, _ = torque_study
     config = as_config(None)
-    recording_config = {"reading": config["reading"], "trials": config["trials"], "report": {"dpi": 40}}
-    trials, files = {}, {}
+    recording_config = {**stages.recording_config(config), "report": {"dpi": 40}}
+    trials, activities = {}, []
     for path in stages.find_recordings(folder):
         relative = path.relative_to(folder).as_posix()
         value = stages.recording_unit(str(path), str(folder), recording_config)
         assert "failure" not in value, value
         trials[relative] = value["trials"]
-        files[relative] = str(path)
-    activations = stages.study_activations(files, trials, str(folder), config)
+        activities.append(value["recordings"][0]["activity"])
+    activations = stages.study_activations(activities, config)
     return {"trials": pd.DataFrame([row for rows in trials.values() for row in rows]), "activations": activations["table"]}
 
 

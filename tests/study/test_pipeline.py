@@ -154,8 +154,7 @@ def test_each_stage_callable_on_its_own(serial_run, small_study):
     study = small_study[0]
     config = result.config
     rel = "Supine/60deg/p2/p2_60deg.csv"
-    unit = stages.recording_unit(str(study / rel), str(study),
-                                 {"reading": config["reading"], "trials": config["trials"], "report": {"dpi": 40}})
+    unit = stages.recording_unit(str(study / rel), str(study), {**stages.recording_config(config), "report": {"dpi": 40}})
     trials = result.tables["trials"]
     expected = trials[trials["recording"] == rel].reset_index(drop=True)
     pd.testing.assert_frame_equal(pd.DataFrame(unit["trials"]), expected, check_dtype=False)

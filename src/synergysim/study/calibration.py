@@ -317,8 +317,8 @@ def calibrate_study(path, config=None, *, out, cv: str | None = None, normative:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as error:
         raise InputError(out, f"cannot create the output folder: {error.strerror or error}") from None
-    recording_config = {"reading": config["reading"], "trials": config["trials"], "report": {"dpi": config["report"]["dpi"]}}
-    good, paths = {}, {}  # recording id (file.xlsx[Sheet] for a sheet) -> its rows, its file
+    recording_config = stages.recording_config(config)
+    good = {}  # recording id (file.xlsx[Sheet] for a sheet) -> its rows
     progress.stage("recording", len(files))
     for file in files:
         relative = file.relative_to(root).as_posix()
@@ -326,14 +326,9 @@ def calibrate_study(path, config=None, *, out, cv: str | None = None, normative:
         for part in value.get("recordings") or [{"id": relative, **value}]:
             if "failure" in part:
                 raise InputError(part["id"], f"{part['failure']['stage']}: {part['failure']['reason']}")
-            good[part["id"]], paths[part["id"]] = part, str(file)
+            good[part["id"]] = part
         progress.advance("recording", relative, "read")
-    activations = stages.study_activations(paths, {rid: v["trials"] for rid, v in good.items()}, str(root), config,
-                                           sheets={rid: v["recording"]["sheet"] for rid, v in good.items()
-                                                   if v["recording"].get("sheet") is not None})
-    if activations["failures"]:
-        relative, reason = next(iter(activations["failures"].items()))
-        raise InputError(relative, reason)
+    activations = stages.study_activations([v["activity"] for v in good.values()], config, where=str(root))
     trials = pd.DataFrame([row for v in good.values() for row in v["trials"]])
     options = config["calibration"]
     if options.get("normative"):

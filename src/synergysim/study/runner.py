@@ -464,8 +464,8 @@ def _output_fault(error: OSError, out) -> InputError:
 def _pipeline(root, relative, hashes, config, *, executor, cache, progress, counts, out):
     failures: list[dict] = []
     # 1. recording units: read, localise trials
-    recording_config = {"reading": config["reading"], "trials": config["trials"], "report": {"dpi": config["report"]["dpi"]}}
-    recording_section = section_hash(recording_config, "reading", "trials", "report")
+    recording_config = stages.recording_config(config)
+    recording_section = section_hash(recording_config, "reading", "trials", "activations", "report")
     units = []
     for rel, file in relative.items():
         key = text_sha256("recording", stages.UNIT_VERSION, rel, hashes[rel], recording_section)
@@ -497,10 +497,10 @@ def _pipeline(root, relative, hashes, config, *, executor, cache, progress, coun
                                  *sorted(key for rel, key, _ in units if rel in set(file_of.values())),
                                  section_hash(config, "reading", "trials", "activations"))
     activations = _study_unit("activations", activation_key, lambda: stages.study_activations(
-        {rid: str(relative[file_of[rid]]) for rid in good}, {rid: good[rid]["trials"] for rid in good}, str(root),
-        config, sheets={rid: part["recording"]["sheet"] for rid, part in good.items()
-                        if part["recording"].get("sheet") is not None}),
+        [part["activity"] for part in good.values()], config, where=str(root)),
         cache=cache, progress=progress, counts=counts)
+    for part in good.values():  # each recording's share is in the table now
+        part.pop("activity", None)
     for rel, reason in activations["failures"].items():
         failures.append({"file": rel, "stage": "activations", "reason": reason})
         progress.error(f"{rel}: {reason}")

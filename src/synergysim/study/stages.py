@@ -10,10 +10,13 @@ Units and what they depend on:
 
 - **recording unit** (per input file): read (every sheet of a workbook is a recording of its own,
   ``file.xlsx[Sheet]``), place it in the study (subject, angle, position), localise the trials,
-  draw the localisation figure; depends on the file's bytes and the ``reading``, ``trials`` sections.
+  draw the localisation figure, and take the recording's share of the activations (its channels'
+  quality, its share of the averaged spectrum, each trial's features or what gives them at any
+  cut-off: :func:`synergysim.emg.activations.recording_activity`); depends on the file's bytes and
+  the ``reading``, ``trials``, ``activations`` sections. The signal is read once and not kept.
 - **activations** (study level): the paper's cut-off frequency is study-wide (the spectrum averaged
   over all recordings) and normalisation is per subject across recordings, so the activations of
-  all trials are computed together from the recordings and their localised trials.
+  all trials are combined from the recording units' shares (no signal is read again).
 - **model** (study level): what the knee model is and which EMG channels drive its muscles, for
   provenance; depends on the ``model`` section (and the model and muscle-map files it names).
 - **trial unit** (per trial): knee torque of the natural activations, the trial as OpenSim files,
@@ -37,7 +40,7 @@ from synergysim.errors import InputError
 from synergysim.recording import CANONICAL_MUSCLES
 
 #: Bumped when a unit's output changes meaning, so old cache entries are not reused.
-UNIT_VERSION = "3"
+UNIT_VERSION = "4"
 
 
 def _options(section: dict, *drop: str) -> dict:
@@ -224,6 +227,13 @@ def _failure(stage: str, error: BaseException) -> dict:
     return {"failure": {"stage": stage, "reason": reason, "traceback": None if isinstance(error, InputError) else traceback.format_exc()}}
 
 
+def recording_config(config: dict) -> dict:
+    """The sections of a run's configuration the recording unit depends on (``reading``,
+    ``trials``, ``activations`` and the report's ``dpi``)."""
+    return {"reading": config["reading"], "trials": config["trials"], "activations": config["activations"],
+            "report": {"dpi": config["report"]["dpi"]}}
+
+
 def recording_unit(path: str, root: str, config: dict) -> dict:
     """Read one study file and localise the trials of each of its recordings (a unit of work; runs
     on any worker).
@@ -301,8 +311,33 @@ def _recording_part(rid: str, recording, path: Path, root: Path, config: dict) -
     ]
     for trial_row, measured in zip(trial_rows, _measured_rows(recording, trials)):
         trial_row.update(measured)
+    try:  # its share of the activations, so the signal is read once (the study-wide steps need no signal)
+        activity = recording_activity(recording, rid, trials, config["activations"])
+    except Exception as error:
+        return _failure("activations", error)
     return {"recording": row, "trials": trial_rows, "localisation_png": png, "warnings": warnings,
-            "notes": list(localisation.notes)}
+            "notes": list(localisation.notes), "activity": activity}
+
+
+def _activation_options(section: dict) -> dict:
+    """The ``[activations]`` section as :func:`synergysim.emg.activations.activation_options`
+    (an option it cannot use named ``[activations] <option>``)."""
+    from synergysim.emg.activations import activation_options
+
+    try:
+        return activation_options(**_options(section))
+    except InputError as error:
+        raise InputError(f"[activations] {error.source}", error.reason) from None
+
+
+def recording_activity(recording, rid: str, trials, section: dict):
+    """One recording's :class:`~synergysim.emg.activations.RecordingActivity` for its localised
+    ``trials`` (the ``[activations]`` options), without the localisation (the part a run keeps)."""
+    from synergysim.emg.activations import recording_activity as activity_of
+
+    activity = activity_of(recording, rid, _activation_options(section), trials=trials)
+    activity.localisation = None
+    return activity
 
 
 def _measured_rows(recording, trials) -> list[dict]:
@@ -325,52 +360,30 @@ def _localisation_png(recording, localisation, *, dpi: int) -> bytes | None:
     return figure_png(trial_localisation_figure(recording, localisation), dpi=dpi)
 
 
-def study_activations(files: dict[str, str], trials: dict[str, list[dict]], root: str, config: dict, *,
-                      sheets: dict[str, str] | None = None) -> dict:
-    """Activations of every trial of the study (study-wide cut-off, per-subject normalisation).
+def study_activations(activities: list, config: dict, *, where="study") -> dict:
+    """Activations of every trial of the study (study-wide cut-off, per-subject normalisation)
+    from each recording's :class:`~synergysim.emg.activations.RecordingActivity` (the recording
+    units', in the tables' order; :func:`synergysim.emg.activations.combine_activities`).
 
-    ``files``: recording id -> path; ``trials``: recording id -> trial rows; ``sheets``: recording
-    id -> sheet, for the recordings that are one sheet of a workbook. Returns ``{"table":
-    DataFrame, "cutoff_hz", "spectrum": {"frequencies_hz", "amplitude"} | None, "quality":
-    DataFrame | None, "clipping": DataFrame (muscle, n, n_clipped, share_clipped, max_ratio),
-    "notes": [what was flagged, merged or clipped, "<recording id>: ..."], "methods": str | None,
-    "failures": {recording id: reason}}``.
+    Returns ``{"table": DataFrame, "cutoff_hz", "spectrum": {"frequencies_hz", "amplitude"} |
+    None, "quality": DataFrame | None, "clipping": DataFrame (muscle, n, n_clipped, share_clipped,
+    max_ratio), "notes": [what was flagged, merged or clipped, "<recording id>: ..."], "methods":
+    str | None, "failures": {recording id: reason}}`` (no failures: a recording that cannot give
+    activations fails in its recording unit). ``where`` names the study in its errors.
 
     An option of the ``[activations]`` section the recordings cannot satisfy (e.g. a
     ``reference_muscle`` not recorded) is an InputError naming ``[activations] <option>``.
     """
-    from synergysim.emg import recording_id
-    from synergysim.emg.activations import compute_activations
-    from synergysim.emg.trials import Trial
+    from synergysim.emg.activations import combine_activities
 
-    sheets = sheets or {}
-    recordings = []
-    trial_map = {}
-    ids = {}  # compute_activations' id of a recording -> the run's
-    failures = {}
-    for unit_id, path in files.items():
-        try:
-            recording = read_recording(Path(path), Path(root), config["reading"], sheet=sheets.get(unit_id))
-        except Exception as error:
-            failures[unit_id] = _failure("activations", error)["failure"]["reason"]
-            continue
-        rid = recording_id(recording, len(recordings))
-        recordings.append(recording)
-        ids[rid] = unit_id
-        trial_map[rid] = [
-            Trial(index=row["trial"], start_s=row["start_s"], end_s=row["end_s"], centre_s=row["centre_s"])
-            for row in trials[unit_id]
-        ]
-    options = _options(config["activations"])
+    options = _activation_options(config["activations"])
     try:
-        result = compute_activations(recordings, trials=trial_map, **options)
+        result = combine_activities(activities, options, where=where)
     except InputError as error:
-        if error.source in options or error.source in config["activations"]:
+        if error.source in options:
             raise InputError(f"[activations] {error.source}", error.reason) from None
         raise
-    table = result.table.copy()
-    table["recording"] = table["recording"].map(lambda rid: ids.get(rid, rid))
-    cutoff = getattr(result, "cutoff", None)
+    cutoff = result.cutoff
     spectrum = None
     if cutoff is not None:
         spectrum = {"frequencies_hz": np.asarray(cutoff.frequencies_hz), "amplitude": np.asarray(cutoff.amplitude),
@@ -380,15 +393,15 @@ def study_activations(files: dict[str, str], trials: dict[str, list[dict]], root
     except Exception:  # a paragraph that cannot be written leaves the report without it
         methods = None
     return {
-        "table": table,
-        "cutoff_hz": getattr(result, "cutoff_hz", None),
+        "table": result.table,
+        "cutoff_hz": result.cutoff_hz,
         "spectrum": spectrum,
         "cutoff": cutoff,
-        "quality": getattr(result, "quality", None),
+        "quality": result.quality,
         "clipping": _clipping_table(result),
-        "notes": [_renamed_note(note, ids) for note in result.notes],
+        "notes": list(result.notes),
         "methods": methods,
-        "failures": failures,
+        "failures": {},
     }
 
 
@@ -405,14 +418,6 @@ def _clipping_table(result):
     if clipping is None:
         return pd.DataFrame(columns=CLIPPING_COLUMNS)
     return clipping.reset_index(drop=True)
-
-
-def _renamed_note(note: str, ids: dict[str, str]) -> str:
-    """A note of :func:`compute_activations` with the recording named by its id in the run."""
-    for rid, unit_id in ids.items():
-        if note.startswith(f"{rid}: "):
-            return unit_id + note[len(rid):]
-    return note
 
 
 # ----------------------------------------------------------------------------------------- trials
