@@ -1,13 +1,17 @@
 """Parse a delimited text table of numbers, saying exactly where it is broken.
 
-Used by the Leeds CSV and generic CSV/TSV readers. Parsing is pandas' C tokenizer; when the fast
-path finds a problem, the offending line and column are located for the message.
+Used by the Leeds CSV and generic CSV/TSV readers. Parsing is pandas' C tokenizer. A clean table
+costs one parse and two vectorised byte counts (:func:`_clean_table`); only when those say
+something is wrong are the checks run that locate the offending line and column for the message
+(:func:`_checked_table`).
 """
 
 from __future__ import annotations
 
 import csv
+import io
 import re
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -17,9 +21,7 @@ from synergysim.errors import InputError
 
 def first_line(path: Path, *, limit: int = 65536) -> str:
     with open(path, "rb") as handle:
-        raw = handle.read(limit)
-    text = raw.decode("utf-8-sig", errors="replace")
-    return text.splitlines()[0] if text.strip() else ""
+        return _first_line_of(handle.read(limit), limit=limit)
 
 
 def _last_line(path: Path) -> tuple[int, str]:
@@ -76,12 +78,84 @@ def _is_number(text: str) -> bool:
     return True
 
 
+def _options(delimiter: str, header: bool) -> dict:
+    """The one set of ``pandas.read_csv`` options both paths parse with (so they agree on values)."""
+    return dict(sep=delimiter, header=0 if header else None, skipinitialspace=True, index_col=False,
+                skip_blank_lines=True, engine="c", encoding="utf-8-sig")
+
+
 def read_numeric_table(path: Path, *, delimiter: str, header: bool) -> tuple[list[str], np.ndarray, int]:
     """Labels, values (rows x columns, float) and the file line number of the first data row.
 
     Raises :class:`InputError` naming the line and column for a truncated last line, a row with the
     wrong number of fields, a non-numeric cell, or an empty/NaN cell.
+
+    A table that parses cleanly is returned from one pandas parse (:func:`_clean_table`); any
+    other goes through the checks that say where it is broken (:func:`_checked_table`), which
+    give the same values for a table they accept.
     """
+    raw = path.read_bytes()
+    clean = _clean_table(raw, delimiter=delimiter, header=header)
+    if clean is not None:
+        return clean
+    return _checked_table(path, delimiter=delimiter, header=header)
+
+
+def _clean_table(raw: bytes, *, delimiter: str, header: bool) -> tuple[list[str], np.ndarray, int] | None:
+    """The table parsed by pandas when nothing is wrong with it, else None (nothing raised).
+
+    "Nothing wrong" is what :func:`_checked_table` would accept: pandas parses every cell as a
+    finite number into ``n`` columns (``n`` from the first line), and every line after the header
+    is one data row with exactly ``n - 1`` delimiters. The line check is by counting: pandas pads a
+    short row with NaN (rejected) and can only merge, never split, delimiter-separated fields, so
+    each row has at least ``n - 1`` delimiters; if the file holds exactly ``rows + header`` lines
+    (no blank, whitespace-only or quoted multi-line ones; trailing newlines aside) and exactly
+    ``(n - 1) * rows`` delimiters after the header, each row has exactly ``n - 1``, so no line is
+    ragged (:func:`ragged_line` would find none). A lone carriage return (which pandas, not
+    :func:`ragged_line`, takes for a line break) sends the file to the checks.
+    """
+    import pandas as pd
+
+    head = _first_line_of(raw)
+    if not head.strip():
+        return None
+    labels = split_header(head, delimiter) if header else [str(i) for i in range(len(split_header(head, delimiter)))]
+    n_columns = len(labels)
+    try:
+        with warnings.catch_warnings():  # a first row longer than the header: the checks say so
+            warnings.simplefilter("ignore", pd.errors.ParserWarning)
+            frame = pd.read_csv(io.BytesIO(raw), **_options(delimiter, header))
+    except Exception:  # the checks say what is wrong
+        return None
+    if not len(frame) or frame.shape[1] != n_columns or not all(dtype.kind in "fiu" for dtype in frame.dtypes):
+        return None
+    values = frame.to_numpy(dtype=float)
+    if not np.isfinite(values).all():
+        return None
+    buffer = np.frombuffer(raw, dtype=np.uint8)
+    if b"\r" in raw and np.count_nonzero(buffer == 13) != raw.count(b"\r\n"):
+        return None
+    end = len(raw)
+    while end and raw[end - 1] in b"\r\n":  # trailing newlines (pandas skips the blank lines they make)
+        end -= 1
+    n_lines = int(np.count_nonzero(buffer[:end] == 10)) + 1
+    n_delimiters = int(np.count_nonzero(buffer[:end] == ord(delimiter)))
+    if header:  # the header's own delimiters (a quoted name may hold one)
+        header_end = raw.find(b"\n")
+        n_delimiters -= raw[: header_end if header_end >= 0 else end].count(delimiter.encode())
+    if n_lines != len(frame) + int(header) or n_delimiters != (n_columns - 1) * len(frame):
+        return None
+    return labels, values, 2 if header else 1
+
+
+def _first_line_of(raw: bytes, *, limit: int = 65536) -> str:
+    """:func:`first_line` of a file's bytes."""
+    text = raw[:limit].decode("utf-8-sig", errors="replace")
+    return text.splitlines()[0] if text.strip() else ""
+
+
+def _checked_table(path: Path, *, delimiter: str, header: bool) -> tuple[list[str], np.ndarray, int]:
+    """:func:`read_numeric_table` with every check run first: the path for a table with a problem."""
     import pandas as pd
 
     head = first_line(path)
@@ -101,8 +175,7 @@ def read_numeric_table(path: Path, *, delimiter: str, header: bool) -> tuple[lis
     if ragged is not None:
         raise InputError(path, f"line {ragged[0]} has {ragged[1]} fields, but the {'header' if header else 'first line'} "
                          f"has {n_columns}")
-    options = dict(sep=delimiter, header=0 if header else None, skipinitialspace=True, index_col=False,
-                   skip_blank_lines=True, engine="c", encoding="utf-8-sig")
+    options = _options(delimiter, header)
     try:
         frame = pd.read_csv(path, **options)
         numeric = all(dtype.kind in "fiu" for dtype in frame.dtypes)

@@ -18,6 +18,7 @@ from synergysim.io._common import (
     resolve_channels, role_warnings, split_unit_suffix, volts_per_unit_option,
 )
 from synergysim.io._table import read_numeric_table
+from synergysim.recording import MAX_EMG_V
 
 FORMAT = "leeds-csv"
 TIME_LABELS = ("times", "time")
@@ -103,8 +104,9 @@ def read_leeds_csv(path, *, mapping=None, unit="V", unknown_channels="error", re
         aux[role.name] = make_aux(role.name, data, rate_hz, aux_unit)
     scale = volts_per_unit_option(unit)
     emg = values[:, [r.index + 1 for r in kept]].T * scale
-    for role, row in zip(kept, emg):
-        check_emg_volts(row, source=path, what=f"column {role.label!r}", line_of=lambda i: i + first_data_line)
+    if emg.size and max(emg.max(), -emg.min()) > MAX_EMG_V:  # only then look for the first column and line
+        for role, row in zip(kept, emg):
+            check_emg_volts(row, source=path, what=f"column {role.label!r}", line_of=lambda i: i + first_data_line)
     metadata = {
         "emg_unit_in_file": unit,
         "channel_labels": {r.name: r.label for r in kept + aux_roles},
