@@ -3,23 +3,24 @@
 The VAF curve needs a fit of every rank 1 ... max, not only up to the first one that reaches the
 threshold. The sweep costs what the matrix needs rather than a fixed number of long fits:
 
-- **warm starts**: rank k starts from rank k - 1's fit plus one new component, the non-negative
-  rank-1 part of the residual (NNDSVD's construction, Boutsidis & Gallopoulos 2008, Pattern
-  Recognition 41:1350, applied to the positive residual); rank 1 starts from NNDSVD itself;
+- **warm starts**: rank k (k >= 2) first starts from rank k - 1's fit plus one new component, the
+  non-negative rank-1 part of the positive residual (the construction of NNDSVD, Boutsidis &
+  Gallopoulos 2008, Pattern Recognition 41:1350, applied to max(X - C W, 0));
 - **restarts until two agree**: random restarts (seeds ``random_state``, ``random_state + 1``
-  ...) follow the warm start, at most ``n_restarts`` of them, and stop as soon as the two best
-  fits agree within ``restart_tolerance`` in VAF (the fit is then taken as found, not a chance
-  local minimum);
-- **a tolerance for the data**: scikit-learn's coordinate-descent ``tol`` (relative to the first
-  iteration's projected gradient) at its own default 1e-4 with at most ``max_iter`` 500
-  iterations: the VAF of activation tables changes by less than 1e-5 after that;
+  ...) follow, at most ``n_restarts`` of them, and stop as soon as the two best fits of the rank
+  agree within ``restart_tolerance`` in VAF;
+- **scikit-learn's own stopping rule**: coordinate descent to ``tol`` 1e-4 (relative to the first
+  iteration's projected gradient) or ``max_iter`` 200 iterations, scikit-learn's defaults (the
+  VAFs of the planted and synthetic-study tables of the tests stay within 5e-4 of fits of 2000
+  iterations to 1e-6);
 - **ranks at the matrix's size**: from rank ``n_samples`` on an exact factorisation exists, so a
   rank above the number of samples gets the warm start only (restarts cannot do better).
 
-With ``warm_start=False, restart_tolerance=0, tol=1e-6, max_iter=2000`` the sweep is the
-exhaustive one (every rank ``n_restarts`` random fits, as :func:`~synergysim.synergies.fit_nmf`
-does); the defaults give the same number of synergies and VAFs within about 1e-5 of it at a
-tenth of the cost (``tests/synergies/test_sweep.py``, ``benchmarks/bench_synergies.py``).
+With ``warm_start=False, restart_tolerance=0, tol=1e-6, max_iter=2000`` every rank is the best of
+``n_restarts`` random fits, exactly as :func:`~synergysim.synergies.fit_nmf` gives it (the sweep
+of the study before issue 13). The defaults choose the same number of synergies with VAFs within
+0.001 of it at about a twentieth of the cost (``tests/synergies/test_sweep.py``,
+``benchmarks/bench_synergies.py``).
 """
 
 from __future__ import annotations
@@ -39,7 +40,7 @@ SYNERGY_VAF_COLUMNS = ["scope", "n_synergies", "vaf", "min_muscle_vaf", "chosen"
 
 def sweep_synergies(X, *, vaf_threshold: float = VAF_THRESHOLD, muscle_vaf_threshold: float | None = None,
                     n_synergies: int | None = None, max_synergies: int | None = None, n_restarts: int = 10,
-                    random_state: int = 0, muscles=None, tol: float = 1e-4, max_iter: int = 500,
+                    random_state: int = 0, muscles=None, tol: float = 1e-4, max_iter: int = 200,
                     warm_start: bool = True, restart_tolerance: float = 1e-4) -> SynergyResult:
     """Synergies of X fitted at every rank 1 ... ``max_synergies``, the number chosen by VAF.
 
@@ -68,7 +69,7 @@ def sweep_synergies(X, *, vaf_threshold: float = VAF_THRESHOLD, muscle_vaf_thres
         Column names (default: a DataFrame's columns, else m1, m2 ...).
     tol : float, default=1e-4
         scikit-learn's stopping tolerance of one fit (relative to its first iteration).
-    max_iter : int, default=500
+    max_iter : int, default=200
         Most coordinate-descent iterations of one fit.
     warm_start : bool, default=True
         Start each rank from the previous rank's fit plus a new component (rank 1 from NNDSVD)
@@ -121,7 +122,7 @@ def sweep_synergies(X, *, vaf_threshold: float = VAF_THRESHOLD, muscle_vaf_thres
 
 
 def fit_ranks(X: np.ndarray, top: int, *, n_restarts: int = 10, random_state: int = 0, tol: float = 1e-4,
-              max_iter: int = 500, warm_start: bool = True, restart_tolerance: float = 1e-4) -> dict[int, NMFResult]:
+              max_iter: int = 200, warm_start: bool = True, restart_tolerance: float = 1e-4) -> dict[int, NMFResult]:
     """The best NMF fit of a checked X at every rank 1 ... ``top`` (see :func:`sweep_synergies`)."""
     total = float(np.sum(X**2))
     n_samples = X.shape[0]
@@ -130,13 +131,10 @@ def fit_ranks(X: np.ndarray, top: int, *, n_restarts: int = 10, random_state: in
     with fitting():
         for rank in range(1, top + 1):
             found = []  # (error, C, W), in the order fitted
-            if warm_start:
-                if previous is None:
-                    found.append(nmf_once(X, rank, init="nndsvd", random_state=random_state, max_iter=max_iter, tol=tol))
-                else:
-                    C, W = _with_new_component(X, *previous)
-                    found.append(nmf_once(X, rank, init="custom", random_state=random_state, max_iter=max_iter,
-                                          tol=tol, coefficients=C, weights=W))
+            if warm_start and previous is not None:
+                C, W = _with_new_component(X, *previous)
+                found.append(nmf_once(X, rank, init="custom", random_state=random_state, max_iter=max_iter,
+                                      tol=tol, coefficients=C, weights=W))
             if not (found and rank > n_samples):
                 for restart in range(n_restarts):
                     found.append(nmf_once(X, rank, init="random", random_state=random_state + restart,
