@@ -19,7 +19,7 @@ threshold. The sweep costs what the matrix needs rather than a fixed number of l
 With ``warm_start=False, restart_tolerance=0, tol=1e-6, max_iter=2000`` every rank is the best of
 ``n_restarts`` random fits, exactly as :func:`~synergysim.synergies.fit_nmf` gives it (the sweep
 of the study before issue 13). The defaults choose the same number of synergies with VAFs within
-0.001 of it at about a twentieth of the cost (``tests/synergies/test_sweep.py``,
+0.001 of it, on a paper-sized study 25 times faster (``tests/synergies/test_sweep.py``,
 ``benchmarks/bench_synergies.py``).
 """
 
