@@ -70,10 +70,12 @@ OWN_DEFAULTS: dict[str, dict] = {
     # (the counter-torque protocol's own options join from its signature: search, window_s, ...)
     "torque": {"method": "static"},
     # evolved patterns per trial (the paper's GA: 20 generations; population 50, issue 5);
-    # batched: a trial's runs in one vectorised GA (synergysim.evolve.evolve_trials_batched; ga
-    # with the static evaluator only; its own random stream, so not the pymoo runs' patterns)
+    # batched: every run of a recording's trials in one vectorised GA (synergysim.evolve.
+    # evolve_trials_batched: the paper's GA on arrays, each run its own random stream, so not the
+    # pymoo runs' patterns but their distribution, tests/evolve/test_batched.py); "auto" batches the
+    # ga with the static evaluator and no ga_operators, true requires it, false runs pymoo per run
     "evolve": {"solver": "ga", "evaluator": "static", "generations": 20, "population": 50, "seed": 1, "runs": 1,
-               "batched": False},
+               "batched": "auto"},
     # calibration against the dynamometer (synergysim.study.calibration, issue 10): "auto" when a
     # recording has a torque in N·m (or normative = true), else off, so a study without a torque
     # runs as before; cv "leave-one-angle-out", "leave-one-trial-out" or "none"; normative: fit
@@ -104,6 +106,7 @@ CHOICES: dict[tuple[str, str], tuple] = {
     ("calibration", "strength"): GROUPINGS,
     ("calibration", "lengths"): GROUPINGS,
     ("closed_loop", "scope"): ("all", "subject"),
+    ("evolve", "batched"): ("auto", True, False),
 }
 
 #: Stage functions whose keyword parameters (and defaults) join a section:
@@ -116,7 +119,7 @@ STAGE_FUNCTIONS: dict[str, list[tuple[str, str, frozenset]]] = {
     "activations": [("synergysim.emg.activations", "compute_activations",
                      frozenset({"recordings", "trials", "n_trials", "params", "mvc", "localisation", "quality"}))],
     "correlations": [("synergysim.emg.analysis", "muscle_angle_correlations", frozenset({"table"}))],
-    "synergies": [("synergysim.synergies", "extract_synergies", frozenset({"X", "x", "data", "matrix"}))],
+    "synergies": [("synergysim.synergies", "sweep_synergies", frozenset({"X", "x", "data", "matrix"}))],
     "submaximal": [("synergysim.emg.analysis", "flag_submaximal", frozenset({"table", "table_or_torques", "torques", "value"}))],
     "model": [("synergysim.model", "build_knee_model", frozenset())],
     "torque": [("synergysim.protocol", "counter_torque_protocol", frozenset({"model", "angle_deg", "activations"}))],
@@ -176,9 +179,12 @@ def default_config() -> dict:
 
 def _check_value(source, section: str, key: str, value, default):
     where = f"[{section}] {key}"
-    if (section, key) in CHOICES and value not in CHOICES[(section, key)]:
-        allowed = ", ".join(repr(a) for a in CHOICES[(section, key)])
-        raise InputError(source, f"{where}: allowed values are {allowed}, but got {value!r} instead")
+    if (section, key) in CHOICES:
+        choices = CHOICES[(section, key)]
+        if not any(value == choice and type(value) is type(choice) for choice in choices):  # true is not 1
+            allowed = ", ".join(repr(a) for a in choices)
+            raise InputError(source, f"{where}: allowed values are {allowed}, but got {value!r} instead")
+        return value
     if default is None or value is None:
         return value
     if isinstance(default, bool):

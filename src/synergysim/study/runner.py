@@ -280,9 +280,14 @@ def _executor(workers, scheduler):
     return _DaskExecutor(workers=workers, scheduler=scheduler)
 
 
-def _run_units(kind, units, function, *, executor, cache, progress, counts):
+def _run_units(kind, units, function, *, executor, cache, progress, counts, group_of=None, group_function=None):
     """Run ``units`` (list of (unit_id, key, args)); cached ones are reused, the rest computed and
-    cached as each finishes. Returns unit_id -> result."""
+    cached as each finishes. Returns unit_id -> result.
+
+    With ``group_of`` (unit_id -> group), the pending units of a group are computed in one call
+    ``group_function(list of args) -> list of results`` (e.g. a recording's trials, their searches
+    batched); each unit is still cached on its own, so a resumed run redoes only unfinished units.
+    """
     results = {}
     pending = []
     progress.stage(kind, len(units))
@@ -295,16 +300,35 @@ def _run_units(kind, units, function, *, executor, cache, progress, counts):
             counts[kind]["cached"] += 1
             progress.advance(kind, unit_id, "cached")
     keys = {unit_id: key for unit_id, key, _ in pending}
-    for unit_id, value in executor.run(function, [(unit_id, args) for unit_id, _, args in pending]):
-        results[unit_id] = value
-        counts[kind]["computed"] += 1
-        if "failure" not in value:
-            cache.put(kind, keys[unit_id], value)
-            seconds = value.get("seconds")
-            progress.advance(kind, unit_id, "computed" if seconds is None else f"computed ({seconds:.2f} s)")
-        else:
-            progress.advance(kind, unit_id, f"failed ({value['failure']['reason']})")
+    if group_of is None:
+        calls = [(unit_id, args) for unit_id, _, args in pending]
+        done = ({unit_id: value} for unit_id, value in executor.run(function, calls))
+    else:
+        groups: dict = {}
+        for unit_id, _, args in pending:
+            groups.setdefault(group_of(unit_id), []).append((unit_id, args))
+        members = {group: [unit_id for unit_id, _ in items] for group, items in groups.items()}
+        calls = [(group, ([args for _, args in items],)) for group, items in groups.items()]
+        done = (_group_results(members[group], value) for group, value in executor.run(group_function, calls))
+    for values in done:
+        for unit_id, value in values.items():
+            results[unit_id] = value
+            counts[kind]["computed"] += 1
+            if "failure" not in value:
+                cache.put(kind, keys[unit_id], value)
+                seconds = value.get("seconds")
+                progress.advance(kind, unit_id, "computed" if seconds is None else f"computed ({seconds:.2f} s)")
+            else:
+                progress.advance(kind, unit_id, f"failed ({value['failure']['reason']})")
     return results
+
+
+def _group_results(unit_ids, value) -> dict:
+    """unit_id -> result of a group's call: its list of results, or the group's failure (a worker
+    lost) for each of its units."""
+    if isinstance(value, dict) and "failure" in value:
+        return {unit_id: value for unit_id in unit_ids}
+    return dict(zip(unit_ids, value))
 
 
 def _study_unit(kind, key, compute, *, cache, progress, counts):
@@ -681,8 +705,19 @@ def _trial_results(activation_table, config, model_section, subject_models, cali
         key = text_sha256("trial", stages.UNIT_VERSION, unit_id, json.dumps(payload, sort_keys=True, default=str), section)
         trial_units.append((unit_id, key, (payload, trial_config)))
     results = _run_units("trial", trial_units, stages.trial_unit, executor=executor, cache=cache, progress=progress,
-                         counts=counts)
+                         counts=counts, group_of=_trial_group, group_function=_trials_of_group)
     return results, trial_units
+
+
+def _trial_group(unit_id: str) -> str:
+    """The group a trial unit is computed in: its recording (``file#trial`` -> ``file``)."""
+    return unit_id.rsplit("#", 1)[0]
+
+
+def _trials_of_group(arguments) -> list[dict]:
+    """The trial units of one recording (``[(payload, config), ...]``, one model) in one call
+    (:func:`stages.trials_unit`: its searches batched)."""
+    return stages.trials_unit([payload for payload, _ in arguments], arguments[0][1])
 
 
 #: The measured columns of the trials table that the torques table repeats.

@@ -470,7 +470,68 @@ def trial_unit(trial: dict, config: dict) -> dict:
     "coordinates.mot": bytes}``, :func:`synergysim.model.opensim_files.write_trial_files`), or
     ``{"failure": {"stage", "reason"}}`` (with the rows done before the failure).
     """
-    started = time.perf_counter()
+    return trials_unit([trial], config)[0]
+
+
+def trials_unit(trials: list[dict], config: dict) -> list[dict]:
+    """:func:`trial_unit` of several trials (a recording's, on the same model), in their order.
+
+    With ``[evolve] batched`` (``"auto"``: the ga with the static evaluator), every run of every
+    trial is evolved in one :func:`synergysim.evolve.evolve_trials_batched` call; each run keeps
+    its own seed (:func:`unit_seed` of the trial) and its result does not depend on which trials
+    share the call.
+    """
+    batched = evolve_batched(config["evolve"])
+    values, pending = [], []
+    for trial in trials:
+        trial_started = time.perf_counter()
+        value, context = _trial_torques(trial, config)
+        if context is not None and not batched:
+            try:
+                value["evolved"], value["comparison"] = _evolve_trial(*context, config)
+            except Exception as error:
+                value = {**_failure("evolve", error), **value}
+                context = None
+        if context is not None:
+            pending.append((len(values), context))
+        value["seconds"] = time.perf_counter() - trial_started
+        values.append(value)
+    if batched and pending:
+        evolve_started = time.perf_counter()
+        try:
+            rows = _evolve_trials_batched([context for _, context in pending], config)
+        except Exception as error:
+            rows = [_failure("evolve", error)] * len(pending)
+        share = (time.perf_counter() - evolve_started) / len(pending)
+        for (index, _), done in zip(pending, rows):
+            if "failure" in done:
+                values[index] = {**done, **values[index]}
+            else:
+                values[index]["evolved"], values[index]["comparison"] = done["evolved"], done["comparison"]
+            values[index]["seconds"] += share
+    for value in values:
+        if "failure" in value:
+            value.pop("seconds", None)
+    return values
+
+
+def evolve_batched(evolve: dict) -> bool:
+    """Whether the ``[evolve]`` section's runs are evolved batched (``batched``: ``"auto"`` when
+    the solver is the ga with the static evaluator and no ``ga_operators``); ``true`` for another
+    solver is an InputError naming ``[evolve] batched``."""
+    batched = evolve.get("batched", "auto")
+    can = evolve["solver"] == "ga" and evolve.get("evaluator", "static") == "static" and not evolve.get("ga_operators")
+    if batched == "auto":
+        return can
+    if batched and not can:
+        raise InputError("[evolve] batched", f"needs solver = \"ga\" and evaluator = \"static\" without ga_operators, "
+                                             f"got solver = {evolve['solver']!r}, evaluator = {evolve.get('evaluator')!r}")
+    return bool(batched)
+
+
+def _trial_torques(trial: dict, config: dict):
+    """One trial's torque rows and OpenSim files: ``(value, context)``, context the arguments of
+    :func:`_evolve_trial` (None when the trial failed; value then holds the failure)."""
     unit_id = f"{trial['recording']}#{trial['trial']}"
     keys = {k: trial[k] for k in ("recording", "subject", "knee_angle_deg", "position", "trial")}
     angle = float(trial["knee_angle_deg"])
@@ -502,18 +563,14 @@ def trial_unit(trial: dict, config: dict) -> dict:
             for row in torque_rows:
                 row["model"] = trial["model_label"]
     except Exception as error:
-        return _failure("torque", error)
+        return _failure("torque", error), None
     done = {"torques": torque_rows, "torque_muscles": muscle_rows}
     if config["model"].get("opensim_files", True):
         try:
             done["opensim_files"] = opensim_trial_files(model, angle, natural_dict)
         except Exception as error:
-            return {**_failure("opensim files", error), **done}
-    try:
-        done["evolved"], done["comparison"] = _evolve_trial(keys, unit_id, angle, natural, target_torque, model, config)
-    except Exception as error:
-        return {**_failure("evolve", error), **done}
-    return {**done, "seconds": time.perf_counter() - started}
+            return {**_failure("opensim files", error), **done}, None
+    return done, (keys, unit_id, angle, natural, target_torque, model)
 
 
 def opensim_trial_files(model, angle_deg: float, activations: dict) -> dict[str, bytes]:
@@ -527,32 +584,65 @@ def opensim_trial_files(model, angle_deg: float, activations: dict) -> dict[str,
         return {path.name.removeprefix("trial_"): path.read_bytes() for path in written.values()}
 
 
+def _run_seeds(evolve: dict, unit_id: str) -> list[int]:
+    """The seed of each run of a trial (fixed by ``[evolve] seed`` and the trial's id)."""
+    return [unit_seed(int(evolve["seed"]) + run - 1, unit_id) for run in range(1, int(evolve["runs"]) + 1)]
+
+
 def _evolve_trial(keys, unit_id, angle, natural, target_torque, model, config):
-    """Evolved patterns for one trial (``runs`` seeds) and their comparison with the natural one."""
-    from synergysim.evolve import compare_patterns, evolve_activations
+    """Evolved patterns for one trial (``runs`` seeds, each by pymoo's GA or the configured
+    solver) and their comparison with the natural one."""
+    from synergysim.evolve import evolve_activations
     from synergysim.protocol import knee_torque_function
 
-    options = dict(config["evolve"])
-    solver = options.pop("solver")
-    runs = int(options.pop("runs"))
-    base_seed = int(options.pop("seed"))
-    batched = bool(options.pop("batched", False))
+    options = {k: v for k, v in config["evolve"].items() if k not in ("solver", "runs", "seed", "batched")}
+    solver = config["evolve"]["solver"]
     knee = knee_torque_function(model)
-    seeds = [unit_seed(base_seed + run - 1, unit_id) for run in range(1, runs + 1)]
-    outcomes = _evolve_batched(knee, angle, natural, target_torque, solver, seeds, options) if batched else None
+    outcomes = [evolve_activations(knee, angle_deg=angle, target_torque_nm=target_torque, natural_activations=natural,
+                                   solver=solver, seed=seed, **_options(options))
+                for seed in _run_seeds(config["evolve"], unit_id)]
+    return _evolved_rows(keys, unit_id, natural, target_torque, outcomes, config["evolve"], batched=False)
+
+
+def _evolve_trials_batched(contexts, config) -> list[dict]:
+    """Every run of every trial of ``contexts`` (the :func:`_evolve_trial` arguments of trials on
+    one model) in one :func:`synergysim.evolve.evolve_trials_batched` call; per trial
+    ``{"evolved", "comparison"}`` rows."""
+    from synergysim.evolve import evolve_trials_batched, make_target
+    from synergysim.protocol import knee_torque_function
+
+    evolve = config["evolve"]
+    knee = knee_torque_function(contexts[0][5])
+    targets, seeds = [], []
+    for keys, unit_id, angle, natural, target_torque, _ in contexts:
+        target = make_target(knee, angle_deg=angle, target_torque_nm=target_torque, natural_activations=natural)
+        for seed in _run_seeds(evolve, unit_id):
+            targets.append(target)
+            seeds.append(seed)
+    outcomes = evolve_trials_batched(knee, targets, seeds=seeds, generations=int(evolve["generations"]),
+                                     population=int(evolve["population"]), max_gene=bool(evolve.get("max_gene", True)))
+    runs, rows = int(evolve["runs"]), []
+    for index, (keys, unit_id, angle, natural, target_torque, _) in enumerate(contexts):
+        evolved, comparison = _evolved_rows(keys, unit_id, natural, target_torque,
+                                            outcomes[index * runs:(index + 1) * runs], evolve, batched=True)
+        rows.append({"evolved": evolved, "comparison": comparison})
+    return rows
+
+
+def _evolved_rows(keys, unit_id, natural, target_torque, outcomes, evolve: dict, *, batched: bool):
+    """Rows of the ``evolved`` and ``comparison`` tables of a trial's runs (``batched``: by the
+    batched GA, recorded in the comparison table)."""
+    from synergysim.evolve import compare_patterns
+
+    solver = evolve["solver"]
     evolved_rows, comparison_rows = [], []
-    for run in range(1, runs + 1):
-        seed = seeds[run - 1]
-        if outcomes is not None:
-            outcome = outcomes[run - 1]
-        else:
-            outcome = evolve_activations(knee, angle_deg=angle, target_torque_nm=target_torque,
-                                         natural_activations=natural, solver=solver, seed=seed, **_options(options))
+    for run, (seed, outcome) in enumerate(zip(_run_seeds(evolve, unit_id), outcomes), start=1):
         pattern = np.asarray(outcome.activations, dtype=float)
         evolved_torque = float(outcome.knee_torque_nm)
         comparison = compare_patterns(natural, pattern, natural_torque_nm=target_torque, evolved_torque_nm=evolved_torque)
         comparison_rows.append({
-            **keys, "solver": solver, "run": run, "seed": seed, "target_torque_nm": float(target_torque),
+            **keys, "solver": solver, "run": run, "seed": seed, "batched": batched,
+            "target_torque_nm": float(target_torque),
             "evolved_torque_nm": evolved_torque,
             "torque_error_pct": 100.0 * float(outcome.torque_error),
             "fitness": float(outcome.fitness),
@@ -570,21 +660,6 @@ def _evolve_trial(keys, unit_id, angle, natural, target_torque, model, config):
                                  "natural": float(natural[index]), "evolved": float(pattern[index]),
                                  "difference": float(pattern[index] - natural[index])})
     return evolved_rows, comparison_rows
-
-
-def _evolve_batched(knee, angle, natural, target_torque, solver, seeds, options):
-    """A trial's runs (one per seed) in one :func:`synergysim.evolve.evolve_trials_batched` call
-    (``[evolve] batched = true``); the paper's GA with the static evaluator only."""
-    from synergysim.errors import InputError
-    from synergysim.evolve import evolve_trials_batched, make_target
-
-    evaluator = options.get("evaluator", "static")
-    if solver != "ga" or evaluator != "static" or options.get("ga_operators"):
-        raise InputError("evolve.batched", f"needs solver = \"ga\" and evaluator = \"static\" without ga_operators, "
-                                           f"got solver = {solver!r}, evaluator = {evaluator!r}")
-    target = make_target(knee, angle_deg=angle, target_torque_nm=target_torque, natural_activations=natural)
-    return evolve_trials_batched(knee, [target] * len(seeds), seeds=seeds, generations=int(options["generations"]),
-                                 population=int(options["population"]), max_gene=bool(options.get("max_gene", True)))
 
 
 # ------------------------------------------------------------------------------- calibration
@@ -662,6 +737,8 @@ def study_analyses(tables: dict, config: dict) -> dict:
     except Exception as error:
         results["correlations"] = pd.DataFrame(columns=["subject", "muscle", "r", "p", "n"])
         results["failures"]["correlations"] = _failure("correlations", error)["failure"]["reason"]
+    from synergysim.synergies import SYNERGY_COLUMNS, SYNERGY_VAF_COLUMNS, synergy_tables
+
     try:
         results["synergies"], results["synergy_vaf"] = synergy_tables(activations, config["synergies"])
     except Exception as error:
@@ -674,56 +751,6 @@ def study_analyses(tables: dict, config: dict) -> dict:
         results["submaximal"] = pd.DataFrame(columns=["recording", "subject", "knee_angle_deg", "trial", "submaximal"])
         results["failures"]["submaximal"] = _failure("submaximal", error)["failure"]["reason"]
     return results
-
-
-def activation_matrix(activations, *, subject=None):
-    """Trials x muscles matrix of activations (rows sorted by recording and trial)."""
-    table = activations if subject is None else activations[activations["subject"] == subject]
-    wide = table.pivot_table(index=["recording", "trial"], columns="muscle", values="activation", aggfunc="first")
-    muscles = [m for m in CANONICAL_MUSCLES if m in wide.columns] + [m for m in wide.columns if m not in CANONICAL_MUSCLES]
-    return wide[muscles].sort_index()
-
-
-SYNERGY_COLUMNS = ["scope", "n_synergies", "synergy", "muscle", "weight", "vaf"]
-SYNERGY_VAF_COLUMNS = ["scope", "n_synergies", "vaf", "min_muscle_vaf", "chosen"]
-
-
-def synergy_tables(activations, options: dict):
-    """NMF synergies of the activation table (trials x muscles), pooled and per subject.
-
-    Returns ``(synergies, synergy_vaf)``: one row per synergy and muscle (weights of the chosen
-    number), and the VAF of every number of synergies from 1 to ``max_synergies`` (default: the
-    number of muscles), with the chosen one marked. The choice stops at the first number that
-    reaches the VAF threshold; the larger numbers are fitted too (same restarts and seeds) so the
-    VAF curve shows how much each further synergy explains.
-    """
-    import pandas as pd
-    from synergysim.synergies import extract_synergies
-    from synergysim.synergies.nmf import fit_nmf
-
-    options = _options(options)
-    rows, vaf_rows = [], []
-    scopes = [("pooled", None)] + [(str(s), s) for s in sorted(activations["subject"].dropna().unique())]
-    for scope, subject in scopes:
-        matrix = activation_matrix(activations, subject=subject).dropna()
-        if len(matrix) < 2:
-            continue
-        result = extract_synergies(matrix, **options)
-        for index, synergy in enumerate(np.asarray(result.weights), start=1):
-            for muscle, weight in zip(result.muscles, synergy):
-                rows.append({"scope": scope, "n_synergies": int(result.n_synergies), "synergy": index,
-                             "muscle": str(muscle), "weight": float(weight), "vaf": float(result.vaf)})
-        fits = dict(result.fits)
-        top = matrix.shape[1] if options.get("max_synergies") is None else min(int(options["max_synergies"]), matrix.shape[1])
-        for rank in range(1, top + 1):
-            if rank not in fits:
-                fits[rank] = fit_nmf(matrix.to_numpy(dtype=float), rank, n_restarts=int(options.get("n_restarts", 10)),
-                                     random_state=int(options.get("random_state", 0)))
-        for rank, fit in sorted(fits.items()):
-            vaf_rows.append({"scope": scope, "n_synergies": int(rank), "vaf": float(fit.vaf),
-                             "min_muscle_vaf": float(np.nanmin(fit.vaf_per_muscle)),
-                             "chosen": int(rank) == int(result.n_synergies)})
-    return pd.DataFrame(rows, columns=SYNERGY_COLUMNS), pd.DataFrame(vaf_rows, columns=SYNERGY_VAF_COLUMNS)
 
 
 def submaximal_table(torques, activations, options: dict):
