@@ -95,13 +95,14 @@ def read_numeric_table(path: Path, *, delimiter: str, header: bool) -> tuple[lis
     give the same values for a table they accept.
     """
     raw = path.read_bytes()
-    clean = _clean_table(raw, delimiter=delimiter, header=header)
+    clean = _clean_table(raw, delimiter=delimiter, header=header, path=path)
     if clean is not None:
         return clean
     return _checked_table(path, delimiter=delimiter, header=header)
 
 
-def _clean_table(raw: bytes, *, delimiter: str, header: bool) -> tuple[list[str], np.ndarray, int] | None:
+def _clean_table(raw: bytes, *, delimiter: str, header: bool, path: Path | None = None
+                 ) -> tuple[list[str], np.ndarray, int] | None:
     """The table parsed by pandas when nothing is wrong with it, else None (nothing raised).
 
     "Nothing wrong" is what :func:`_checked_table` would accept: pandas parses every cell as a
@@ -113,6 +114,10 @@ def _clean_table(raw: bytes, *, delimiter: str, header: bool) -> tuple[list[str]
     ``(n - 1) * rows`` delimiters after the header, each row has exactly ``n - 1``, so no line is
     ragged (:func:`ragged_line` would find none). A lone carriage return (which pandas, not
     :func:`ragged_line`, takes for a line break) sends the file to the checks.
+
+    pandas parses ``path`` (the file ``raw`` was read from: its C reader is faster than a buffer's)
+    when given, else ``raw``; without ``skipinitialspace`` when the file holds no space or tab at
+    all (the option then changes nothing and costs a fifth of the parse).
     """
     import pandas as pd
 
@@ -124,7 +129,10 @@ def _clean_table(raw: bytes, *, delimiter: str, header: bool) -> tuple[list[str]
     try:
         with warnings.catch_warnings():  # a first row longer than the header: the checks say so
             warnings.simplefilter("ignore", pd.errors.ParserWarning)
-            frame = pd.read_csv(io.BytesIO(raw), **_options(delimiter, header))
+            options = _options(delimiter, header)
+            if delimiter in ",;" and b" " not in raw and b"\t" not in raw:
+                options["skipinitialspace"] = False
+            frame = pd.read_csv(io.BytesIO(raw) if path is None else path, **options)
     except Exception:  # the checks say what is wrong
         return None
     if not len(frame) or frame.shape[1] != n_columns or not all(dtype.kind in "fiu" for dtype in frame.dtypes):

@@ -24,10 +24,11 @@ def _subplots(*args, figsize, layout="constrained", **kwargs):
     return figure, figure.subplots(*args, **kwargs)
 
 
-def figure_png(figure, *, dpi: int = 80) -> bytes:
-    """The figure as PNG bytes."""
+def figure_png(figure, *, dpi: int = 80, compress_level: int = 1) -> bytes:
+    """The figure as PNG bytes; ``compress_level`` is zlib's (0-9): 1, the default, writes a figure
+    several times faster than Pillow's default 6 for files about 5 % larger."""
     buffer = io.BytesIO()
-    figure.savefig(buffer, format="png", dpi=dpi)
+    figure.savefig(buffer, format="png", dpi=dpi, pil_kwargs={"compress_level": compress_level})
     return buffer.getvalue()
 
 
@@ -342,36 +343,90 @@ def leg_figure(leg: dict | None):
                           f"muscle torque {leg['muscle_torque_nm']:.0f} N·m (the strongest trial)")
 
 
-def trial_localisation_figure(recording, localisation, *, max_points: int = 4000):
+def trial_localisation_figure(recording, localisation, *, max_points: int = 2400, figure=None):
     """The paper's Fig. 5 for one recording: summed activity spectrogram, activity curve with the
     threshold, and the EMG with each trial's span (shaded) and centre (cross).
 
-    ``localisation`` is a :class:`synergysim.emg.trials.Localisation`; EMG in volts is drawn in mV.
+    ``localisation`` is a :class:`synergysim.emg.trials.Localisation`; EMG in volts is drawn in mV,
+    as its envelope: the minimum and maximum of each of ``max_points / 2`` equal runs of samples
+    (1200 runs by default, two per pixel column of the 576-pixel-wide panel at the report's 80 dpi),
+    so the drawing looks like every sample drawn, peaks included, for a fraction of the points
+    (drawing time grows with the points). ``figure``: a Figure an earlier call returned, drawn again
+    for this recording (its data replaced, its axes kept: the same picture as a new Figure's), which
+    saves making the Figure and its axes when one figure per recording is written.
     """
-    figure, axes = _subplots(3, 1, figsize=(8, 5.4), sharex=True, layout=None)
+    if figure is None:
+        figure = _localisation_frame()
+    else:
+        _clear_localisation_frame(figure)
+    axes = figure.axes
     times, freqs = np.asarray(localisation.times_s), np.asarray(localisation.frequencies_hz)
     power = np.asarray(localisation.spectrogram)
     axes[0].imshow(10 * np.log10(power + np.finfo(float).tiny), origin="lower", aspect="auto", cmap="viridis",
                    extent=(times[0], times[-1], freqs[0], freqs[-1]), interpolation="nearest")
-    axes[0].set_ylabel("Hz")
     axes[0].set_ylim(0, min(freqs.max(), 500))
-    axes[0].set_title("summed activity spectrogram (dB)", fontsize=9)
+    # titles at the top of their axes (y=1): the automatic placement only moves them off top ticks,
+    # which these axes do not have, and costs a layout pass per draw
+    axes[0].set_title("summed activity spectrogram (dB)", fontsize=9, y=1.0)
     axes[1].plot(times, localisation.curve, lw=0.8)
     axes[1].axhline(localisation.threshold, color="tab:red", ls="--", lw=0.8, label="threshold")
-    axes[1].set_ylabel("activity")
-    axes[1].set_title(f"activity curve (SNR {localisation.snr_db:.0f} dB)", fontsize=9)
+    axes[1].set_title(f"activity curve (SNR {localisation.snr_db:.0f} dB)", fontsize=9, y=1.0)
     axes[1].legend(fontsize=7, loc="upper right")
-    step = max(1, recording.n_samples // max_points)
-    t = recording.times()[::step]
+    t, emg = _envelope(recording.times(), recording.emg, runs=max(1, max_points // 2))
     for row, muscle in enumerate(recording.muscles):
-        axes[2].plot(t, recording.emg[row, ::step] * 1e3, lw=0.4, label=muscle)
+        axes[2].plot(t, emg[row] * 1e3, lw=0.4, label=muscle)
     for trial in localisation.trials:
         for axis in axes[1:]:
             axis.axvspan(trial.start_s, trial.end_s, color="tab:orange", alpha=0.15)
-        axes[2].plot([trial.centre_s], [0.0], marker="x", color="k", ms=8, mew=2)
+    if localisation.trials:  # one line of crosses (not one line per trial)
+        axes[2].plot([trial.centre_s for trial in localisation.trials], [0.0] * len(localisation.trials),
+                     ls="none", marker="x", color="k", ms=8, mew=2)
+    axes[2].legend(fontsize=6, ncol=len(recording.muscles), loc="upper right")
+    axes[2].set_title(f"EMG with the {len(localisation.trials)} trials found (spans shaded, centres x)", fontsize=9,
+                      y=1.0)
+    return figure
+
+
+def _localisation_frame():
+    """The three axes of :func:`trial_localisation_figure`, labelled, without data."""
+    from matplotlib.figure import Figure
+
+    figure = Figure(figsize=(8, 5.4), dpi=80, layout=None)  # the report's dpi: no change of dpi to save it
+    axes = figure.subplots(3, 1, sharex=True)
+    axes[0].set_ylabel("Hz")
+    axes[1].set_ylabel("activity")
     axes[2].set_ylabel("EMG (mV)")
     axes[2].set_xlabel("time (s)")
-    axes[2].legend(fontsize=6, ncol=len(recording.muscles), loc="upper right")
-    axes[2].set_title(f"EMG with the {len(localisation.trials)} trials found (spans shaded, centres x)", fontsize=9)
     figure.subplots_adjust(left=0.08, right=0.98, top=0.95, bottom=0.08, hspace=0.45)
+    figure._synergysim_localisation = True
     return figure
+
+
+def _clear_localisation_frame(figure) -> None:
+    """Remove the data of an earlier :func:`trial_localisation_figure` from ``figure`` (image,
+    lines, spans, legends) and let its axes scale to the next data as a new figure's would."""
+    if not getattr(figure, "_synergysim_localisation", False):
+        raise ValueError("figure must be a Figure that trial_localisation_figure returned")
+    for axis in figure.axes:
+        for artist in [*axis.images, *axis.lines, *axis.patches]:
+            artist.remove()
+        if axis.get_legend() is not None:
+            axis.get_legend().remove()
+        axis.set_prop_cycle(None)  # the muscles' colours start again from the first
+        axis.set_autoscale_on(True)
+        axis.relim()
+
+
+def _envelope(times: np.ndarray, data: np.ndarray, *, runs: int) -> tuple[np.ndarray, np.ndarray]:
+    """``data`` (channels x samples) drawn as its envelope: for each of ``runs`` runs of (nearly)
+    equal length, the run's minimum at its first sample time and its maximum at its last. Data
+    with no more than ``2 * runs`` samples are returned as they are."""
+    n = data.shape[1]
+    if n <= 2 * runs:
+        return times, data
+    starts = np.linspace(0, n, runs + 1).astype(int)[:-1]
+    stops = np.append(starts[1:], n) - 1
+    envelope = np.empty((data.shape[0], runs, 2))
+    envelope[..., 0] = np.minimum.reduceat(data, starts, axis=1)
+    envelope[..., 1] = np.maximum.reduceat(data, starts, axis=1)
+    return np.column_stack([times[starts], times[stops]]).ravel(), envelope.reshape(data.shape[0], -1)
