@@ -6,7 +6,7 @@ from __future__ import annotations
 import io
 import re
 
-from synergysim.study.runner import Progress
+from synergysim.study.progress import Progress
 
 
 class _Terminal(io.StringIO):

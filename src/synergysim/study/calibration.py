@@ -298,7 +298,7 @@ def calibrate_study(path, config=None, *, out, cv: str | None = None, normative:
     from synergysim.report.figures import calibration_figure, figure_png
     from synergysim.study import stages
     from synergysim.study.config import as_config, merge_config
-    from synergysim.study.runner import Progress
+    from synergysim.study.progress import Progress
     from synergysim.study.store import atomic_write_bytes, atomic_write_json, write_table
 
     config = as_config(config)

@@ -1,0 +1,169 @@
+"""Where a study's units run (in this process, or on Dask distributed) and how they are reused:
+each unit is looked up in the run's cache by its key, computed when missing, and cached as soon as
+it is done, so a killed run resumes without redoing a finished unit."""
+
+from __future__ import annotations
+
+import logging
+
+from synergysim.errors import InputError
+from synergysim.study.store import UnitCache
+
+
+class MemoryCache(UnitCache):
+    """The unit cache of a run without an output folder (nothing is reused between runs)."""
+
+    def __init__(self):  # no folder: the base class's root is not used
+        self.root = None
+        self.hits, self.misses = {}, {}
+        self._store: dict = {}
+
+    def get(self, kind, key):
+        if (kind, key) in self._store:
+            self.hits[kind] = self.hits.get(kind, 0) + 1
+            return self._store[(kind, key)]
+        self.misses[kind] = self.misses.get(kind, 0) + 1
+        return self.MISSING
+
+    def put(self, kind, key, value):
+        self._store[(kind, key)] = value
+
+    def keys(self, kind):
+        return {k for (c, k) in self._store if c == kind}
+
+    def clear(self):
+        self._store.clear()
+
+
+class SerialExecutor:
+    description = {"mode": "serial"}
+
+    def run(self, function, calls):
+        for unit_id, args in calls:
+            yield unit_id, function(*args)
+
+    def close(self):
+        pass
+
+
+class DaskExecutor:
+    """Units on Dask distributed: a LocalCluster of ``workers`` processes, or a running scheduler."""
+
+    def __init__(self, *, workers=None, scheduler=None):
+        logging.getLogger("distributed").setLevel(logging.WARNING)
+        from distributed import Client, LocalCluster
+
+        self._cluster = None
+        if scheduler is not None:
+            try:
+                self.client = Client(scheduler)  # the connect timeout of the Dask config (30 s by default)
+            except (OSError, TimeoutError, ValueError) as error:
+                raise InputError("scheduler", f"cannot connect to the Dask scheduler at {scheduler}: {error}") from None
+            self.description = {"mode": "dask-scheduler", "scheduler": str(scheduler), "workers": None}
+        else:
+            import dask
+
+            # the workers' statistical profiler costs about 20 % of a unit's time (the GA is pure Python)
+            with dask.config.set({"distributed.worker.profile.enabled": False}):
+                self._cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
+                                             host="127.0.0.1", dashboard_address=None)
+            self.client = Client(self._cluster)
+            self.description = {"mode": "dask-local-cluster", "workers": int(workers)}
+
+    def run(self, function, calls):
+        from distributed import as_completed
+
+        futures = {}
+        for unit_id, args in calls:
+            futures[self.client.submit(function, *args, pure=False)] = unit_id
+        for future in as_completed(futures):
+            try:
+                value = future.result()
+            except Exception as error:  # a worker lost (killed, out of memory): the unit failed, the run goes on
+                value = {"failure": {"stage": "worker", "reason": f"{type(error).__name__}: {error}"}}
+            yield futures[future], value
+
+    def close(self):
+        if self.description.get("workers") is None:
+            try:  # the workers that were there at the end of the run
+                self.description["workers"] = len(self.client.nthreads())
+            except Exception:
+                pass
+        self.client.close()
+        if self._cluster is not None:
+            self._cluster.close()
+
+
+def make_executor(workers, scheduler):
+    if workers is not None and scheduler is not None:
+        raise InputError("workers", "give either a number of workers (a local cluster) or a scheduler address (an existing one), not both")
+    if workers is None and scheduler is None:
+        return SerialExecutor()
+    if workers is not None and int(workers) < 1:
+        raise InputError("workers", f"must be at least 1, got {workers}")
+    return DaskExecutor(workers=workers, scheduler=scheduler)
+
+
+def run_units(kind, units, function, *, executor, cache, progress, counts, group_of=None, group_function=None):
+    """Run ``units`` (list of (unit_id, key, args)); cached ones are reused, the rest computed and
+    cached as each finishes. Returns unit_id -> result.
+
+    With ``group_of`` (unit_id -> group), the pending units of a group are computed in one call
+    ``group_function(list of args) -> list of results`` (e.g. a recording's trials, their searches
+    batched); each unit is still cached on its own, so a resumed run redoes only unfinished units.
+    """
+    results = {}
+    pending = []
+    progress.stage(kind, len(units))
+    for unit_id, key, args in units:
+        value = cache.get(kind, key)
+        if value is UnitCache.MISSING:
+            pending.append((unit_id, key, args))
+        else:
+            results[unit_id] = value
+            counts[kind]["cached"] += 1
+            progress.advance(kind, unit_id, "cached")
+    keys = {unit_id: key for unit_id, key, _ in pending}
+    if group_of is None:
+        calls = [(unit_id, args) for unit_id, _, args in pending]
+        done = ({unit_id: value} for unit_id, value in executor.run(function, calls))
+    else:
+        groups: dict = {}
+        for unit_id, _, args in pending:
+            groups.setdefault(group_of(unit_id), []).append((unit_id, args))
+        members = {group: [unit_id for unit_id, _ in items] for group, items in groups.items()}
+        calls = [(group, ([args for _, args in items],)) for group, items in groups.items()]
+        done = (group_results(members[group], value) for group, value in executor.run(group_function, calls))
+    for values in done:
+        for unit_id, value in values.items():
+            results[unit_id] = value
+            counts[kind]["computed"] += 1
+            if "failure" not in value:
+                cache.put(kind, keys[unit_id], value)
+                seconds = value.get("seconds")
+                progress.advance(kind, unit_id, "computed" if seconds is None else f"computed ({seconds:.2f} s)")
+            else:
+                progress.advance(kind, unit_id, f"failed ({value['failure']['reason']})")
+    return results
+
+
+def group_results(unit_ids, value) -> dict:
+    """unit_id -> result of a group's call: its list of results, or the group's failure (a worker
+    lost) for each of its units."""
+    if isinstance(value, dict) and "failure" in value:
+        return {unit_id: value for unit_id in unit_ids}
+    return dict(zip(unit_ids, value))
+
+
+def study_unit(kind, key, compute, *, cache, progress, counts):
+    """One study-level unit (computed in this process): the cached value, or ``compute()`` cached."""
+    progress.stage(kind, 1)
+    value = cache.get(kind, key)
+    status = "cached"
+    if value is UnitCache.MISSING:
+        value = compute()
+        cache.put(kind, key, value)
+        status = "computed"
+    counts[kind][status] += 1
+    progress.advance(kind, "study", status)
+    return value

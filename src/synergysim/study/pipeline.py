@@ -1,0 +1,318 @@
+"""The stages of a study run in order, from the study's files to its tables:
+
+recordings (read, localise, each one's share of the activations) -> activations (study-wide
+cut-off, per-subject normalisation) -> the knee model -> calibration (with measured torque) ->
+trial units (torque, OpenSim files, evolved patterns; a recording's trials in one call) ->
+study-level analyses (correlations, synergies, sub-maximal trials) -> closed loop (when
+enabled) -> the leg the report pictures. See :mod:`synergysim.study.stages` for the units.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import tempfile
+from pathlib import Path
+
+import pandas as pd
+
+from synergysim.errors import InputError
+from synergysim.study import stages
+from synergysim.study.calibration import calibration_mode, tables as calibration_tables
+from synergysim.study.config import section_hash
+from synergysim.study.executors import run_units, study_unit
+from synergysim.study.store import atomic_write_bytes, file_sha256, text_sha256, write_table
+
+FAILURE_COLUMNS = ["file", "stage", "reason"]
+
+
+def table_of(rows, columns=None) -> pd.DataFrame:
+    frame = pd.DataFrame(rows, columns=columns) if rows else pd.DataFrame(columns=columns or [])
+    return frame
+
+
+def table_hash(frame: pd.DataFrame) -> str:
+    """sha256 of a table's columns and values (what a unit computed from it depends on)."""
+    rows = pd.util.hash_pandas_object(frame, index=False).to_numpy().tobytes() if len(frame) else b""
+    return text_sha256(",".join(map(str, frame.columns)), rows.hex())
+
+
+def sorted_table(frame: pd.DataFrame, by) -> pd.DataFrame:
+    by = [c for c in by if c in frame.columns]
+    if not by or frame.empty:
+        return frame.reset_index(drop=True)
+    return frame.sort_values(by, kind="mergesort").reset_index(drop=True)
+
+
+def run_pipeline(root, relative, hashes, config, *, executor, cache, progress, counts, out):
+    failures: list[dict] = []
+    # 1. recording units: read, localise trials
+    recording_config = stages.recording_config(config)
+    recording_section = section_hash(recording_config, "reading", "trials", "activations", "report")
+    units = []
+    for rel, file in relative.items():
+        key = text_sha256("recording", stages.UNIT_VERSION, rel, hashes[rel], recording_section)
+        units.append((rel, key, (str(file), str(root), recording_config)))
+    recording_results = run_units("recording", units, stages.recording_unit, executor=executor, cache=cache,
+                                   progress=progress, counts=counts)
+    good = {}  # recording id -> its rows (each sheet of a workbook is a recording: file.xlsx[Sheet])
+    file_of = {}  # recording id -> the study file holding it
+    for rel in relative:
+        value = recording_results[rel]
+        parts = value.get("recordings") or [{"id": rel, "failure": value["failure"]}]
+        for part in parts:
+            if "failure" in part:
+                failures.append({"file": part["id"], "stage": part["failure"]["stage"],
+                                 "reason": part["failure"]["reason"]})
+                progress.error(f"{part['id']}: {part['failure']['reason']}")
+                continue
+            good[part["id"]], file_of[part["id"]] = part, rel
+            for warning in part.get("warnings", []):
+                progress.warn(f"{part['id']}: {warning}")
+    if not good:
+        if out is not None:
+            write_table(out, "failures", table_of(failures, FAILURE_COLUMNS))
+        listed = "; ".join(f"{f['file']}: {f['reason']}" for f in failures[:3])
+        raise InputError(root, f"no usable recording ({len(failures)} file(s) failed: {listed})")
+
+    # 2. activations, study level
+    activation_key = text_sha256("activations", stages.UNIT_VERSION,
+                                 *sorted(key for rel, key, _ in units if rel in set(file_of.values())),
+                                 section_hash(config, "reading", "trials", "activations"))
+    activations = study_unit("activations", activation_key, lambda: stages.study_activations(
+        [part["activity"] for part in good.values()], config, where=str(root)),
+        cache=cache, progress=progress, counts=counts)
+    for part in good.values():  # each recording's share is in the table now
+        part.pop("activity", None)
+    for rel, reason in activations["failures"].items():
+        failures.append({"file": rel, "stage": "activations", "reason": reason})
+        progress.error(f"{rel}: {reason}")
+        good.pop(rel, None)
+    activation_table = sorted_table(activations["table"], ["recording", "trial", "muscle"])
+
+    # 3. the knee model (a [model] section that gives none is an unusable configuration), then the
+    # trial units: torque of the natural pattern, the trial as OpenSim files, evolved patterns
+    model_files = files_of_model(config["model"])
+    model_section = text_sha256(section_hash(config, "model"), *(f"{p}={h}" for p, h in model_files.items()))
+    model = study_unit("model", text_sha256("model", stages.UNIT_VERSION, model_section),
+                        lambda: stages.model_description(config["model"]), cache=cache, progress=progress, counts=counts)
+
+    # 3a. calibration against the dynamometer (a study-level unit; off for a study without torque
+    # unless asked for), each calibrated subject's .osim written where its trial units load it
+    trial_table = sorted_table(table_of([row for v in good.values() for row in v["trials"]]), ["recording", "trial"])
+    calibration = None
+    calibration_notes: list[str] = []
+    if calibration_mode(config["calibration"], trial_table) != "off":
+        calibration_key = text_sha256("calibration", stages.UNIT_VERSION, activation_key, table_hash(trial_table),
+                                      section_hash(config, "calibration"), model_section)
+        calibration = study_unit("calibration", calibration_key,
+                                  lambda: stages.calibration_unit(activation_table, trial_table, config),
+                                  cache=cache, progress=progress, counts=counts)
+        for subject, reason in calibration["failures"].items():
+            calibration_notes.append(f"subject {subject} not calibrated (generic model): {reason}")
+            progress.warn(calibration_notes[-1])
+    with tempfile.TemporaryDirectory(prefix="synergysim-calibrated-") as scratch:
+        osim_dir = (out / "calibration") if out is not None else Path(scratch)
+        subject_models = _calibrated_models(calibration, config["model"], osim_dir)
+        trial_results, trial_units = _trial_results(activation_table, config, model_section, subject_models,
+                                                    calibration, executor=executor, cache=cache, progress=progress,
+                                                    counts=counts)
+    rows = {name: [] for name in ("torques", "torque_muscles", "evolved", "comparison")}
+    stems = _opensim_stems(sorted(good))
+    opensim_files = {}
+    for unit_id, _, _ in trial_units:
+        value = trial_results[unit_id]
+        for name in rows:
+            rows[name].extend(value.get(name, []))
+        rel, trial = unit_id.rsplit("#", 1)
+        for ending, data in value.get("opensim_files", {}).items():
+            opensim_files[f"{stems[rel]}_trial{trial}_{ending}"] = data
+        if "failure" in value:
+            rel = unit_id.rsplit("#", 1)[0]
+            failures.append({"file": rel, "stage": value["failure"]["stage"],
+                             "reason": f"trial {unit_id.rsplit('#', 1)[1]}: {value['failure']['reason']}"})
+            progress.error(f"{rel}: {failures[-1]['reason']}")
+    keys = ["recording", "trial"]
+    torques = _with_measured(sorted_table(table_of(rows["torques"]), [*keys, "method"]), trial_table)
+    tables = {
+        "recordings": sorted_table(table_of([v["recording"] for v in good.values()]), ["recording"]),
+        "trials": trial_table,
+        "activations": activation_table,
+        "torques": torques,
+        "torque_muscles": sorted_table(table_of(rows["torque_muscles"]), [*keys, "muscle"]),
+        "evolved": sorted_table(table_of(rows["evolved"]), [*keys, "run", "muscle"]),
+        "comparison": sorted_table(table_of(rows["comparison"]), [*keys, "run"]),
+    }
+    if not tables["recordings"].empty:
+        tables["recordings"]["sha256"] = tables["recordings"]["file"].map(hashes)
+    tables["clipping"] = activations["clipping"]
+    tables.update(calibration_tables(calibration))
+
+    # 4. study-level analyses (correlations, synergies, sub-maximal trials), a unit keyed by the
+    # content of the tables they read and their own configuration sections
+    analysis_key = text_sha256("analyses", stages.UNIT_VERSION, table_hash(tables["activations"]),
+                               table_hash(tables["torques"]), section_hash(config, "correlations", "synergies", "submaximal"))
+    analyses = dict(study_unit("analyses", analysis_key, lambda: stages.study_analyses(tables, config),
+                                cache=cache, progress=progress, counts=counts))
+    notes = calibration_notes + [f"{name} not computed: {reason}" for name, reason in analyses.pop("failures", {}).items()]
+    for note in notes:
+        progress.warn(note)
+    tables.update(analyses)
+    tables["failures"] = sorted_table(table_of(failures, FAILURE_COLUMNS), ["file", "stage"])
+
+    # 4b. the closed loop ([closed_loop] enabled = true; off by default): the descending drive
+    # fitted per angle to the activations and a hold with it, a study-level unit
+    from synergysim.study import closed_loop_stage
+    if config["closed_loop"]["enabled"]:
+        counts.setdefault("closed_loop", {"cached": 0, "computed": 0})
+        tables.update(study_unit("closed_loop", closed_loop_stage.cache_key(table_hash(activation_table), config, model_section),
+                                  lambda: closed_loop_stage.closed_loop_unit(activation_table, config, progress=progress.log),
+                                  cache=cache, progress=progress, counts=counts))
+    elif out is not None:
+        closed_loop_stage.remove_tables(out)
+
+    # 5. the leg the report pictures (the strongest trial), its geometry computed here, once
+    leg = None
+    trial = stages.leg_trial(tables["torques"], tables["activations"]) if config["report"]["leg_picture"] else None
+    if trial is not None:
+        key = text_sha256("leg", stages.UNIT_VERSION, json.dumps(trial, sort_keys=True), model_section)
+        try:
+            leg = study_unit("leg", key, lambda: stages.leg_unit(trial, config["model"]), cache=cache,
+                              progress=progress, counts=counts)
+        except Exception as error:  # no leg picture; the run goes on
+            notes.append(f"leg picture not drawn: {type(error).__name__}: {error}")
+            progress.warn(notes[-1])
+    extras = {
+        "cutoff_hz": activations.get("cutoff_hz"),
+        "spectrum": activations.get("spectrum"),
+        "cutoff": activations.get("cutoff"),
+        "quality": activations.get("quality"),
+        "localisation_png": {rel: v.get("localisation_png") for rel, v in good.items()},
+        "study": str(root),
+        "notes": notes,
+        "activation_notes": activations["notes"],
+        "activation_methods": activations["methods"],
+        "unit_seconds": {"recording": {rel: recording_results[rel].get("seconds") for rel in relative}},
+        "model": model,
+        "model_files": model_files,
+        "leg": leg,
+        "opensim_files": opensim_files,
+    }
+    if calibration is not None:
+        extras["calibration"] = {
+            "mode": calibration["mode"], "failures": calibration["failures"],
+            "method": _calibration_method_text(),
+            "subjects": {s: {k: v for k, v in entry.items() if k != "osim"} for s, entry in calibration["subjects"].items()},
+            "osim": {s: text_sha256(entry["osim"].hex()) for s, entry in calibration["subjects"].items()},
+        }
+    return tables, extras
+
+
+def _calibration_method_text() -> str:
+    from synergysim.calibration.measured import METHOD_TEXT
+
+    return METHOD_TEXT
+
+
+def _calibrated_models(calibration, model_options: dict, folder: Path) -> dict[str, dict]:
+    """Subject -> the ``[model]`` options of its calibrated ``.osim`` (written into ``folder``) and
+    the file's sha256; empty without calibration."""
+    if calibration is None or not calibration["subjects"]:
+        return {}
+    folder.mkdir(parents=True, exist_ok=True)
+    models = {}
+    for subject, entry in calibration["subjects"].items():
+        path = atomic_write_bytes(folder / f"{subject}.osim", entry["osim"])
+        options = {key: value for key, value in model_options.items() if key in ("hip_flexion_deg", "ankle_deg", "muscle_map",
+                                                                                  "opensim_files")}
+        models[subject] = {"options": {**options, "path": str(path)}, "sha256": file_sha256(path),
+                           "label": entry["model"]}
+    for old in folder.glob("*.osim"):  # calibrated models of an earlier run in this folder
+        if old.stem not in models:
+            old.unlink()
+    return models
+
+
+def _trial_results(activation_table, config, model_section, subject_models, calibration, *, executor, cache,
+                   progress, counts):
+    """The trial units (torque, OpenSim files, evolved patterns) of every trial: each calibrated
+    subject's on its calibrated model with its calibrated activations, the others on the generic model."""
+    from synergysim.study.calibration import calibrated_activations
+
+    base_config = {"model": config["model"], "torque": config["torque"], "evolve": config["evolve"]}
+    trial_section = text_sha256(model_section, section_hash(base_config, "torque", "evolve"))
+    trial_units = []
+    for (rel, trial), group in activation_table.groupby(["recording", "trial"], sort=True):
+        first = group.iloc[0]
+        subject = str(first["subject"])
+        activations_dict = {str(m): float(a) for m, a in zip(group["muscle"], group["activation"])}
+        trial_config, section = base_config, trial_section
+        label = None
+        if calibration is not None:
+            label = "generic (not calibrated)"
+        if subject in subject_models:
+            chosen = subject_models[subject]
+            activations_dict = calibrated_activations(group, calibration["subjects"][subject])
+            trial_config = {**base_config, "model": chosen["options"]}
+            section = text_sha256(trial_section, chosen["sha256"])
+            label = chosen["label"]
+        payload = {"recording": rel, "subject": first["subject"], "knee_angle_deg": float(first["knee_angle_deg"]),
+                   "position": first.get("position"), "trial": int(trial), "activations": activations_dict}
+        if label is not None:
+            payload["model_label"] = label
+        unit_id = f"{rel}#{int(trial)}"
+        key = text_sha256("trial", stages.UNIT_VERSION, unit_id, json.dumps(payload, sort_keys=True, default=str), section)
+        trial_units.append((unit_id, key, (payload, trial_config)))
+    results = run_units("trial", trial_units, stages.trial_unit, executor=executor, cache=cache, progress=progress,
+                         counts=counts, group_of=_trial_group, group_function=_trials_of_group)
+    return results, trial_units
+
+
+def _trial_group(unit_id: str) -> str:
+    """The group a trial unit is computed in: its recording (``file#trial`` -> ``file``)."""
+    return unit_id.rsplit("#", 1)[0]
+
+
+def _trials_of_group(arguments) -> list[dict]:
+    """The trial units of one recording (``[(payload, config), ...]``, one model) in one call
+    (:func:`stages.trials_unit`: its searches batched)."""
+    return stages.trials_unit([payload for payload, _ in arguments], arguments[0][1])
+
+
+#: The measured columns of the trials table that the torques table repeats.
+MEASURED_COLUMNS = ("measured_torque_nm", "measured_angle_deg")
+
+
+def _with_measured(torques: pd.DataFrame, trials: pd.DataFrame) -> pd.DataFrame:
+    """The torques table with each trial's measured torque and angle beside (when the study has them)."""
+    columns = [c for c in MEASURED_COLUMNS if c in trials.columns]
+    if not columns or torques.empty:
+        return torques
+    measured = trials[["recording", "trial", *columns]]
+    return torques.merge(measured, on=["recording", "trial"], how="left", sort=False)
+
+
+def files_of_model(model_options: dict) -> dict[str, str]:
+    """The files a ``[model]`` section names (the ``.osim`` model, a muscle-map TOML): path -> sha256
+    (what the model units depend on besides the options; a missing file is left to the model to report)."""
+    files = {}
+    for key in ("path", "muscle_map"):
+        value = model_options.get(key)
+        if isinstance(value, str) and value and Path(value).is_file():
+            files[value] = file_sha256(value)
+    return files
+
+
+def _opensim_stems(recordings: list[str]) -> dict[str, str]:
+    """Recording id -> the stem of its trials' OpenSim files: the file's own stem
+    (``p1_60deg``; ``book_Sheet_2`` for the sheet ``Sheet 2`` of ``book.xlsx``), or its path with
+    ``__`` for ``/`` where two recordings share a stem."""
+    def parts(rid):
+        file, _, sheet = rid.partition("[")
+        sheet = re.sub(r"[^A-Za-z0-9_.-]+", "_", sheet[:-1]) if sheet.endswith("]") else ""
+        return Path(file).with_suffix(""), (f"_{sheet}" if sheet else "")
+
+    stems = {rel: parts(rel)[0].name + parts(rel)[1] for rel in recordings}
+    shared = {stem for stem in stems.values() if list(stems.values()).count(stem) > 1}
+    return {rel: (parts(rel)[0].as_posix().replace("/", "__") + parts(rel)[1] if stem in shared else stem)
+            for rel, stem in stems.items()}
