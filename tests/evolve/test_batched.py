@@ -179,26 +179,30 @@ def test_study_evolve_batched_option(opensim_knee):
     from synergysim.evolve import evolve_activations
     from synergysim.model import build_knee_model
     from synergysim.study.config import load_config
-    from synergysim.study.stages import _evolve_trial, unit_seed
+    from synergysim.study.stages import _evolve_trial, _evolve_trials_batched, evolve_batched, unit_seed
 
     model = build_knee_model()
     target_torque = float(opensim_knee.muscle_torque(20.0, NATURAL[None, :])[0])
     keys = {"subject": "S1", "angle_deg": 20.0, "trial": 1}
-    default = load_config(None, overrides={"evolve": {"generations": 6, "population": 12, "runs": 2}})
-    assert default["evolve"]["batched"] is False
-    _, rows = _evolve_trial(keys, "u1", 20.0, NATURAL, target_torque, model, default)
+    sizes = {"generations": 6, "population": 12, "runs": 2}
+    default = load_config(None, overrides={"evolve": sizes})
+    assert default["evolve"]["batched"] == "auto" and evolve_batched(default["evolve"])  # the ga batches
+    pymoo = load_config(None, overrides={"evolve": {**sizes, "batched": False}})
+    assert not evolve_batched(pymoo["evolve"])
+    _, rows = _evolve_trial(keys, "u1", 20.0, NATURAL, target_torque, model, pymoo)
     seeds = [unit_seed(1, "u1"), unit_seed(2, "u1")]
-    # the default is the per-trial pymoo GA, as before
+    # batched = false: the per-trial pymoo GA, as before
     for row, seed in zip(rows, seeds):
         alone = evolve_activations(opensim_knee, angle_deg=20.0, target_torque_nm=target_torque, natural_activations=NATURAL,
                                    seed=seed, generations=6, population=12)
         assert row["seed"] == seed and row["fitness"] == alone.fitness and row["evolved_torque_nm"] == alone.knee_torque_nm
-    batched = load_config(None, overrides={"evolve": {"generations": 6, "population": 12, "runs": 2, "batched": True}})
-    evolved, rows_b = _evolve_trial(keys, "u1", 20.0, NATURAL, target_torque, model, batched)
+        assert row["batched"] is False
+    [done] = _evolve_trials_batched([(keys, "u1", 20.0, NATURAL, target_torque, model)], default)
     target = make_target(opensim_knee, angle_deg=20.0, target_torque_nm=target_torque, natural_activations=NATURAL)
     expected = evolve_trials_batched(opensim_knee, [target, target], seeds=seeds, generations=6, population=12)
-    assert [r["fitness"] for r in rows_b] == [r.fitness for r in expected]
-    assert len(evolved) == 14 and [r["seed"] for r in rows_b] == seeds
+    assert [r["fitness"] for r in done["comparison"]] == [r.fitness for r in expected]
+    assert all(r["batched"] for r in done["comparison"])
+    assert len(done["evolved"]) == 14 and [r["seed"] for r in done["comparison"]] == seeds
     cmaes = load_config(None, overrides={"evolve": {"solver": "cmaes", "batched": True}})
     with pytest.raises(InputError, match="batched"):
-        _evolve_trial(keys, "u1", 20.0, NATURAL, target_torque, model, cmaes)
+        evolve_batched(cmaes["evolve"])

@@ -260,11 +260,16 @@ def _offspring(X, loss, rngs, n_offspring, max_gene):
 
 
 def _drop_duplicates(candidates, existing):
-    """Candidates equal to none of ``existing`` nor to an earlier candidate, in order."""
-    equal_existing = (candidates[:, None, :] == existing[None, :, :]).all(axis=-1).any(axis=1)
-    equal_self = (candidates[:, None, :] == candidates[None, :, :]).all(axis=-1)
-    earlier = np.tril(equal_self, k=-1).any(axis=1)
-    return candidates[~(equal_existing | earlier)]
+    """Candidates equal to none of ``existing`` nor to an earlier candidate, in order (rows
+    compared by their bytes, -0.0 made 0.0 first, so equal exactly as ``==`` is)."""
+    seen = {row.tobytes() for row in existing + 0.0}
+    keep = []
+    for index, row in enumerate(candidates + 0.0):
+        key = row.tobytes()
+        if key not in seen:
+            seen.add(key)
+            keep.append(index)
+    return candidates[keep]
 
 
 def _tournament(loss, rngs, n_matings):

@@ -270,14 +270,16 @@ class TorqueSurface:
         v = np.clip((muscle_act - amin) / (1.0 - amin) * (len(self._levels) - 1), 0.0, len(self._levels) - 1.000001)
         k = v.astype(int)
         dv = v - k
-        columns = np.arange(len(self._names))
-        i0 = i[..., None]
+        n_levels, n_names = self._force_table.shape[1:]
+        # flat indices of the four corners in the (angle, level, muscle) tables: one take each
+        corner = (i[..., None] * n_levels + k) * n_names + np.arange(n_names)
         out = [None, None]
         for slot, table in enumerate((self._force_table, self._fibre_table) if fibre else (self._force_table,)):
-            f00 = table[i0, k, columns]
-            f01 = table[i0, k + 1, columns]
-            f10 = table[i0 + 1, k, columns]
-            f11 = table[i0 + 1, k + 1, columns]
+            flat = table.reshape(-1)
+            f00 = flat.take(corner)
+            f01 = flat.take(corner + n_names)
+            f10 = flat.take(corner + n_levels * n_names)
+            f11 = flat.take(corner + (n_levels + 1) * n_names)
             out[slot] = (1 - du) * ((1 - dv) * f00 + dv * f01) + du * ((1 - dv) * f10 + dv * f11)
         arms = (1 - du) * self._arms[i] + du * self._arms[np.minimum(i + 1, len(self.angles_deg) - 1)]
         return out[0], out[1], arms

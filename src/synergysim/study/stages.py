@@ -29,6 +29,7 @@ Units and what they depend on:
 from __future__ import annotations
 
 import tempfile
+import threading
 import time
 import traceback
 import zlib
@@ -354,10 +355,18 @@ def _measured_rows(recording, trials) -> list[dict]:
     return [rows.get(int(t.index), {}) for t in trials]
 
 
+#: One localisation Figure per thread, drawn again for each recording (cheaper than a new one).
+_FIGURES = threading.local()
+
+
 def _localisation_png(recording, localisation, *, dpi: int) -> bytes | None:
     from synergysim.report.figures import figure_png, trial_localisation_figure
 
-    return figure_png(trial_localisation_figure(recording, localisation), dpi=dpi)
+    kept, _FIGURES.localisation = getattr(_FIGURES, "localisation", None), None  # a failed drawing is not reused
+    figure = trial_localisation_figure(recording, localisation, figure=kept)
+    png = figure_png(figure, dpi=dpi)
+    _FIGURES.localisation = figure
+    return png
 
 
 def study_activations(activities: list, config: dict, *, where="study") -> dict:
