@@ -374,11 +374,56 @@ def recording_activity(recording, rid: str, options: dict, *, trials=None) -> Re
     return activity
 
 
-def combine_activities(parts, options: dict, *, notes=(), where="recordings") -> ActivationResult:
+def activation_cutoff(parts, options: dict, *, where="recordings") -> CutoffResult | None:
+    """The paper's study-wide cut-off (:func:`~synergysim.emg.spectrum.cutoff_frequency` of the
+    spectrum averaged over every trial segment of ``parts``, the recordings'
+    :class:`RecordingActivity`), or None when the options need none (a given cut-off, the standard
+    method). InputError when no trial holds a usable channel or no recording gave a trial."""
+    parts = list(parts)
+    if options["method"] != "paper" or options["cutoff_hz"] is not None:
+        return None
+    _check_some_trial(parts, where)
+    sums = [part.spectrum for part in parts if part.spectrum is not None]
+    if not any(n for _, _, n in sums):
+        where_ = parts[0].rid if len(parts) == 1 else where
+        raise InputError(where_, "no trial holds a usable (not flat) channel, so no cut-off frequency can be computed")
+    freqs, amplitude = mean_of_spectrum_sums(sums)
+    low_hz = float(options["low_hz"])
+    cutoff = cutoff_frequency(freqs, amplitude, n_bins=options["n_bins"], n_sd=options["n_sd"], low_hz=low_hz)
+    if not cutoff.cutoff_hz > low_hz:  # as frequency_weighted_amplitude says of a given cut-off
+        raise InputError("cutoff_hz", f"cut-off {cutoff.cutoff_hz} Hz must be above the low edge {low_hz} Hz")
+    return cutoff
+
+
+def features_at_cutoff(part: RecordingActivity, cutoff_hz: float) -> RecordingActivity:
+    """A copy of ``part`` with each trial's features taken at ``cutoff_hz`` (a whole Hz, the
+    grid :func:`activation_cutoff` chooses on) from its curves, and the curves dropped."""
+    import dataclasses
+
+    column = int(round(cutoff_hz))
+    features = dict(part.features)
+    for trial_index, curve in part.curves.items():
+        features.update({(trial_index, m): float(v) for m, v in zip(part.muscles, curve[:, column])})
+    return dataclasses.replace(part, features=features, curves={})
+
+
+def _check_some_trial(parts, where) -> None:
+    """InputError (why and what to do) when no recording of ``parts`` gave a trial."""
+    if not any(part.trials for part in parts):
+        first = parts[0]
+        if len(parts) == 1:
+            raise InputError(first.rid, first.advice)
+        raise InputError(where, f"none of the {len(parts)} recordings gave a trial (the first, {first.rid}: {first.advice})")
+
+
+def combine_activities(parts, options: dict, *, notes=(), where="recordings", cutoff: CutoffResult | None = None
+                       ) -> ActivationResult:
     """The study-wide part of :func:`compute_activations` from every recording's
     :class:`RecordingActivity` (in the tables' order): the paper's cut-off on the spectrum averaged
-    over all trial segments, each trial's features at it, and the normalisation per subject (or
-    ``scope``). ``notes`` come first in the result's notes; ``where`` names the study in errors.
+    over all trial segments (or ``cutoff``, :func:`activation_cutoff` of these parts, when the
+    parts already hold their features at it: :func:`features_at_cutoff`), each trial's features at
+    it, and the normalisation per subject (or ``scope``). ``notes`` come first in the result's
+    notes; ``where`` names the study in errors.
     """
     parts = list(parts)
     method, reference_muscle, scope, clip = options["method"], options["reference_muscle"], options["scope"], options["clip"]
@@ -386,29 +431,14 @@ def combine_activities(parts, options: dict, *, notes=(), where="recordings") ->
     notes = list(notes)
     for part in parts:
         notes.extend(part.notes)
-    if not any(part.trials for part in parts):
-        first = parts[0]
-        if len(parts) == 1:
-            raise InputError(first.rid, first.advice)
-        raise InputError(where, f"none of the {len(parts)} recordings gave a trial (the first, {first.rid}: {first.advice})")
-    cutoff = None
+    _check_some_trial(parts, where)
     cutoff_hz = options["cutoff_hz"]
     if method == "paper" and cutoff_hz is None:
-        sums = [part.spectrum for part in parts if part.spectrum is not None]
-        if not any(n for _, _, n in sums):
-            where_ = parts[0].rid if len(parts) == 1 else where
-            raise InputError(where_, "no trial holds a usable (not flat) channel, so no cut-off frequency can be computed")
-        freqs, amplitude = mean_of_spectrum_sums(sums)
-        cutoff = cutoff_frequency(freqs, amplitude, n_bins=options["n_bins"], n_sd=options["n_sd"], low_hz=low_hz)
+        cutoff = activation_cutoff(parts, options, where=where) if cutoff is None else cutoff
         cutoff_hz = cutoff.cutoff_hz
         if cutoff.note:
             notes.append(f"cut-off: {cutoff.note}")
-        if not cutoff_hz > low_hz:  # as frequency_weighted_amplitude says of a given cut-off
-            raise InputError("cutoff_hz", f"cut-off {cutoff_hz} Hz must be above the low edge {low_hz} Hz")
-        column = int(round(cutoff_hz))  # the cut-off is a whole Hz of the averaged spectrum's grid
-        for part in parts:
-            for trial_index, curve in part.curves.items():
-                part.features.update({(trial_index, m): float(v) for m, v in zip(part.muscles, curve[:, column])})
+        parts = [features_at_cutoff(part, cutoff_hz) if part.curves else part for part in parts]
     rows = []
     for part in parts:
         for trial in part.trials:

@@ -104,9 +104,11 @@ def make_executor(workers, scheduler):
     return DaskExecutor(workers=workers, scheduler=scheduler)
 
 
-def run_units(kind, units, function, *, executor, cache, progress, counts, group_of=None, group_function=None):
+def run_units(kind, units, function, *, executor, cache, progress, counts, group_of=None, group_function=None,
+              keep=None):
     """Run ``units`` (list of (unit_id, key, args)); cached ones are reused, the rest computed and
-    cached as each finishes. Returns unit_id -> result.
+    cached as each finishes. Returns unit_id -> result, or ``keep(unit_id, result)`` (what the
+    run holds of each unit, e.g. without what it has written out; the cache has the whole result).
 
     With ``group_of`` (unit_id -> group), the pending units of a group are computed in one call
     ``group_function(list of args) -> list of results`` (e.g. a recording's trials, their searches
@@ -120,7 +122,7 @@ def run_units(kind, units, function, *, executor, cache, progress, counts, group
         if value is UnitCache.MISSING:
             pending.append((unit_id, key, args))
         else:
-            results[unit_id] = value
+            results[unit_id] = value if keep is None else keep(unit_id, value)
             counts[kind]["cached"] += 1
             progress.advance(kind, unit_id, "cached")
     keys = {unit_id: key for unit_id, key, _ in pending}
@@ -136,10 +138,11 @@ def run_units(kind, units, function, *, executor, cache, progress, counts, group
         done = (group_results(members[group], value) for group, value in executor.run(group_function, calls))
     for values in done:
         for unit_id, value in values.items():
-            results[unit_id] = value
             counts[kind]["computed"] += 1
             if "failure" not in value:
                 cache.put(kind, keys[unit_id], value)
+            results[unit_id] = value if keep is None else keep(unit_id, value)
+            if "failure" not in value:
                 seconds = value.get("seconds")
                 progress.advance(kind, unit_id, "computed" if seconds is None else f"computed ({seconds:.2f} s)")
             else:

@@ -21,7 +21,7 @@ from synergysim.study import stages
 from synergysim.study.calibration import calibration_mode, tables as calibration_tables
 from synergysim.study.config import section_hash
 from synergysim.study.executors import run_units, study_unit
-from synergysim.study.store import atomic_write_bytes, file_sha256, text_sha256, write_table
+from synergysim.study.store import UnitCache, atomic_write_bytes, file_sha256, text_sha256, write_table
 
 FAILURE_COLUMNS = ["file", "stage", "reason"]
 
@@ -54,7 +54,7 @@ def run_pipeline(root, relative, hashes, config, *, executor, cache, progress, c
         key = text_sha256("recording", stages.UNIT_VERSION, rel, hashes[rel], recording_section)
         units.append((rel, key, (str(file), str(root), recording_config)))
     recording_results = run_units("recording", units, stages.recording_unit, executor=executor, cache=cache,
-                                   progress=progress, counts=counts)
+                                  progress=progress, counts=counts, keep=_recording_keeper(out))
     good = {}  # recording id -> its rows (each sheet of a workbook is a recording: file.xlsx[Sheet])
     file_of = {}  # recording id -> the study file holding it
     for rel in relative:
@@ -79,8 +79,16 @@ def run_pipeline(root, relative, hashes, config, *, executor, cache, progress, c
     activation_key = text_sha256("activations", stages.UNIT_VERSION,
                                  *sorted(key for rel, key, _ in units if rel in set(file_of.values())),
                                  section_hash(config, "reading", "trials", "activations"))
+    unit_key = {rel: key for rel, key, _ in units}
+
+    def full_activity(rid):  # a recording's share with its feature curves, back from the unit cache
+        value = cache.peek("recording", unit_key[file_of[rid]])
+        if value is UnitCache.MISSING:
+            raise InputError(rid, "its recording unit is no longer in the cache (OUT/cache): run again without --resume")
+        return next(part for part in value["recordings"] if part["id"] == rid)["activity"]
+
     activations = study_unit("activations", activation_key, lambda: stages.study_activations(
-        [part["activity"] for part in good.values()], config, where=str(root)),
+        [part["activity"] for part in good.values()], config, where=str(root), full_activity=full_activity),
         cache=cache, progress=progress, counts=counts)
     for part in good.values():  # each recording's share is in the table now
         part.pop("activity", None)
@@ -114,11 +122,11 @@ def run_pipeline(root, relative, hashes, config, *, executor, cache, progress, c
     with tempfile.TemporaryDirectory(prefix="synergysim-calibrated-") as scratch:
         osim_dir = (out / "calibration") if out is not None else Path(scratch)
         subject_models = _calibrated_models(calibration, config["model"], osim_dir)
+        stems = _opensim_stems(sorted(good))
         trial_results, trial_units = _trial_results(activation_table, config, model_section, subject_models,
                                                     calibration, executor=executor, cache=cache, progress=progress,
-                                                    counts=counts)
+                                                    counts=counts, keep=_trial_keeper(out, stems))
     rows = {name: [] for name in ("torques", "torque_muscles", "evolved", "comparison")}
-    stems = _opensim_stems(sorted(good))
     opensim_files = {}
     for unit_id, _, _ in trial_units:
         value = trial_results[unit_id]
@@ -233,8 +241,50 @@ def _calibrated_models(calibration, model_options: dict, folder: Path) -> dict[s
     return models
 
 
+def _recording_keeper(out):
+    """What the run holds of a recording unit: its activity share without the feature curves
+    (read back from the cache once the cut-off is known) and, with an output folder, its
+    localisation figure written to ``OUT/figures/localisation/`` (its path held, not its bytes)."""
+    def keep(rel, value):
+        parts = []
+        for part in value.get("recordings") or []:
+            part = dict(part)
+            if "activity" in part:
+                part["activity"] = stages.light_activity(part["activity"])
+            if out is not None and part.get("localisation_png"):
+                part["localisation_png"] = atomic_write_bytes(out / "figures" / "localisation" / localisation_png_name(part["id"]),
+                                                              part["localisation_png"])
+            parts.append(part)
+        value = {**value, "recordings": parts} if parts else value
+        if len(parts) == 1 and "localisation_png" in value:
+            value["localisation_png"] = parts[0].get("localisation_png")
+        return value
+
+    return keep
+
+
+def localisation_png_name(recording: str) -> str:
+    """The file name of a recording's localisation figure (``OUT/figures/localisation/<name>``)."""
+    return recording.replace("/", "__") + ".png"
+
+
+def _trial_keeper(out, stems):
+    """What the run holds of a trial unit: with an output folder, its OpenSim files written to
+    ``OUT/opensim/`` (their paths held, not their bytes)."""
+    def keep(unit_id, value):
+        files = value.get("opensim_files")
+        if out is None or not files:
+            return value
+        rel, trial = unit_id.rsplit("#", 1)
+        written = {ending: atomic_write_bytes(out / "opensim" / f"{stems[rel]}_trial{trial}_{ending}", data)
+                   for ending, data in files.items()}
+        return {**value, "opensim_files": written}
+
+    return keep
+
+
 def _trial_results(activation_table, config, model_section, subject_models, calibration, *, executor, cache,
-                   progress, counts):
+                   progress, counts, keep=None):
     """The trial units (torque, OpenSim files, evolved patterns) of every trial: each calibrated
     subject's on its calibrated model with its calibrated activations, the others on the generic model."""
     from synergysim.study.calibration import calibrated_activations
@@ -264,7 +314,7 @@ def _trial_results(activation_table, config, model_section, subject_models, cali
         key = text_sha256("trial", stages.UNIT_VERSION, unit_id, json.dumps(payload, sort_keys=True, default=str), section)
         trial_units.append((unit_id, key, (payload, trial_config)))
     results = run_units("trial", trial_units, stages.trial_unit, executor=executor, cache=cache, progress=progress,
-                         counts=counts, group_of=_trial_group, group_function=_trials_of_group)
+                         counts=counts, group_of=_trial_group, group_function=_trials_of_group, keep=keep)
     return results, trial_units
 
 

@@ -20,7 +20,7 @@ from synergysim.study import stages
 from synergysim.study.calibration import CALIBRATION_TABLES
 from synergysim.study.config import as_config, to_toml
 from synergysim.study.executors import MemoryCache, make_executor
-from synergysim.study.pipeline import run_pipeline
+from synergysim.study.pipeline import localisation_png_name, run_pipeline
 from synergysim.study.progress import Progress
 from synergysim.study.provenance import build_provenance, utc_now
 from synergysim.study.store import (
@@ -213,14 +213,17 @@ def _write_outputs(out: Path, result: StudyResult) -> Path:
     written = set()
     for name, figure in result.figures.items():
         written.add(atomic_write_bytes(figures_dir / f"{name}.png", figure_png(figure, dpi=dpi)))
-    for rel, png in result.extras.get("localisation_png", {}).items():
-        if png:
-            written.add(atomic_write_bytes(figures_dir / "localisation" / (rel.replace("/", "__") + ".png"), png))
+    for rel, png in result.extras.get("localisation_png", {}).items():  # bytes, or the file the run wrote
+        if isinstance(png, Path):
+            written.add(png)
+        elif png:
+            written.add(atomic_write_bytes(figures_dir / "localisation" / localisation_png_name(rel), png))
     for old in figures_dir.rglob("*.png"):  # figures of an earlier run in this folder that this run did not draw
         if old not in written:
             old.unlink()
     opensim_dir = out / "opensim"
-    written_files = {atomic_write_bytes(opensim_dir / name, data) for name, data in result.extras.get("opensim_files", {}).items()}
+    written_files = {data if isinstance(data, Path) else atomic_write_bytes(opensim_dir / name, data)
+                     for name, data in result.extras.get("opensim_files", {}).items()}  # bytes, or the file written
     for old in opensim_dir.glob("*") if opensim_dir.exists() else ():  # OpenSim files of an earlier run
         if old not in written_files:
             old.unlink()

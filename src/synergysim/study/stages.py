@@ -369,7 +369,7 @@ def _localisation_png(recording, localisation, *, dpi: int) -> bytes | None:
     return png
 
 
-def study_activations(activities: list, config: dict, *, where="study") -> dict:
+def study_activations(activities: list, config: dict, *, where="study", full_activity=None) -> dict:
     """Activations of every trial of the study (study-wide cut-off, per-subject normalisation)
     from each recording's :class:`~synergysim.emg.activations.RecordingActivity` (the recording
     units', in the tables' order; :func:`synergysim.emg.activations.combine_activities`).
@@ -378,16 +378,22 @@ def study_activations(activities: list, config: dict, *, where="study") -> dict:
     None, "quality": DataFrame | None, "clipping": DataFrame (muscle, n, n_clipped, share_clipped,
     max_ratio), "notes": [what was flagged, merged or clipped, "<recording id>: ..."], "methods":
     str | None, "failures": {recording id: reason}}`` (no failures: a recording that cannot give
-    activations fails in its recording unit). ``where`` names the study in its errors.
+    activations fails in its recording unit). ``where`` names the study in its errors. A run keeps
+    each recording's share without its feature curves (:func:`light_activity`);
+    ``full_activity(recording id)`` gives them back, one recording at a time, once the cut-off is known.
 
     An option of the ``[activations]`` section the recordings cannot satisfy (e.g. a
     ``reference_muscle`` not recorded) is an InputError naming ``[activations] <option>``.
     """
-    from synergysim.emg.activations import combine_activities
+    from synergysim.emg.activations import activation_cutoff, combine_activities, features_at_cutoff
 
     options = _activation_options(config["activations"])
     try:
-        result = combine_activities(activities, options, where=where)
+        cutoff = activation_cutoff(activities, options, where=where)
+        if cutoff is not None:
+            activities = [features_at_cutoff(full_activity(a.rid) if a.curves is None else a, cutoff.cutoff_hz)
+                          for a in activities]
+        result = combine_activities(activities, options, where=where, cutoff=cutoff)
     except InputError as error:
         if error.source in options:
             raise InputError(f"[activations] {error.source}", error.reason) from None
@@ -412,6 +418,14 @@ def study_activations(activities: list, config: dict, *, where="study") -> dict:
         "methods": methods,
         "failures": {},
     }
+
+
+def light_activity(activity):
+    """A recording's activity share without its feature curves (``curves`` None: the part of a
+    recording a run keeps in memory until the cut-off is known; the curves stay in the unit cache)."""
+    import dataclasses
+
+    return dataclasses.replace(activity, curves=None) if activity.curves else activity
 
 
 #: Columns of the run's ``clipping`` table (:func:`synergysim.emg.clipping_summary`).

@@ -133,6 +133,14 @@ class UnitCache:
         self.hits[kind] = self.hits.get(kind, 0) + 1
         return value
 
+    def peek(self, kind: str, key: str):
+        """The cached value (or :data:`MISSING`) without counting a hit or a miss (a unit read
+        back later in the run)."""
+        hits, misses = dict(self.hits), dict(self.misses)
+        value = self.get(kind, key)
+        self.hits, self.misses = hits, misses
+        return value
+
     def put(self, kind: str, key: str, value) -> None:
         atomic_write_bytes(self._path(kind, key), pickle.dumps(value, protocol=pickle.HIGHEST_PROTOCOL))
 
