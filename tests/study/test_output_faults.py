@@ -107,14 +107,17 @@ def test_a_full_disk_is_one_line_no_partial_file_and_resume_carries_on(tiny_stud
     line = _one_error_line(code, lines, str(out), "the disk is full")
     assert "cannot write" in line
     left = _files(out)
-    assert left and all(re.fullmatch(r"cache/recording/[0-9a-f]+\.pkl", f) for f in left), left  # no partial file
+    # no partial file: finished units and the figures written as their recordings finished
+    assert left and all(re.fullmatch(r"cache/recording/[0-9a-f]+\.pkl|figures/localisation/[^/]+\.png", f)
+                        for f in left), left
     assert not any(".tmp" in f for f in left)
+    finished = [f for f in left if f.startswith("cache/recording/")]
     # more room, and --resume reuses the finished units and ends with the undisturbed run's tables
     subprocess.run(["mount", "-o", "remount,size=64m", str(disk)], check=True)
     code, lines = _exit(["run", study, "--out", out, "--config", config, "--verbose", "--resume"], capsys)
     assert code == 0, lines[-3:]
-    units = {(m[1], m[3]) for m in map(UNIT_LINE.match, lines) if m}
-    assert ("recording", "cached") in units and ("recording", "computed") not in units
+    cached = [m for m in map(UNIT_LINE.match, lines) if m and m[1] == "recording" and m[3] == "cached"]
+    assert finished and len(cached) == len(finished)  # every finished unit reused
     _assert_same_tables(out, reference)
 
 
@@ -133,18 +136,21 @@ def test_a_file_in_the_way_is_one_line_and_resume_carries_on_once_it_is_gone(tin
     blocker.write_text("")
     code, lines = _exit(["run", study, "--out", blocker / "out", "--config", config, "--quiet"], capsys)
     _one_error_line(code, lines, str(blocker / "out"), "cannot create the output folder", "a file is in the way")
-    # a file where the run's figures/ folder goes: every unit finishes, the outputs cannot be written
+    # a file where the run's figures/ folder goes: the first recording's figure cannot be written
+    # (figures are written as their recordings finish); the finished units are not redone
     out = tmp_path / "out"
     out.mkdir()
     (out / "figures").write_text("in the way\n")
     code, lines = _exit(["run", study, "--out", out, "--config", config, "--quiet"], capsys)
     _one_error_line(code, lines, str(out / "figures"), "a file is in the way")
     assert not (out / "report.html").exists()
+    finished = list((out / "cache" / "recording").glob("*.pkl"))
+    assert finished  # the recording whose figure could not be written had finished
     (out / "figures").unlink()
     code, lines = _exit(["run", study, "--out", out, "--config", config, "--verbose", "--resume"], capsys)
     assert code == 0, lines[-3:]
-    statuses = {m[3] for m in map(UNIT_LINE.match, lines) if m}
-    assert statuses == {"cached"}  # nothing finished is redone
+    cached = [m for m in map(UNIT_LINE.match, lines) if m and m[1] == "recording" and m[3] == "cached"]
+    assert len(cached) == len(finished)  # nothing finished is redone
     _assert_same_tables(out, reference)
     assert (out / "report.html").is_file()
 

@@ -57,7 +57,9 @@ THUMBNAIL_WIDTH, THUMBNAIL_COLOURS = 480, 64
 
 def _thumbnail_png(path: Path, *, width: int = THUMBNAIL_WIDTH, colours: int = THUMBNAIL_COLOURS) -> bytes:
     """The PNG at ``path`` scaled down to ``width`` pixels (never up) with a palette of ``colours``
-    (deterministic: the same file gives the same bytes). Pillow comes with matplotlib."""
+    (deterministic: the same file gives the same bytes). Pillow comes with matplotlib; its fast
+    octree palette and a plain save take a third of the time of median cut and ``optimize``, for
+    smaller files on these plots (benchmarks/README.md, "Report")."""
     import io
 
     from PIL import Image
@@ -67,7 +69,7 @@ def _thumbnail_png(path: Path, *, width: int = THUMBNAIL_WIDTH, colours: int = T
     if small.width > width:
         small = small.resize((width, max(1, round(small.height * width / small.width))), Image.Resampling.LANCZOS)
     buffer = io.BytesIO()
-    small.quantize(colors=colours).save(buffer, format="PNG", optimize=True)
+    small.quantize(colors=colours, method=Image.Quantize.FASTOCTREE).save(buffer, format="PNG")
     return buffer.getvalue()
 
 

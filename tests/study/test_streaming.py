@@ -1,0 +1,60 @@
+"""A run reads each recording once and holds no signal: the activations it combines from the
+recording units' shares equal compute_activations over the recordings held at once, the shares it
+keeps carry no feature curves, and its figures and OpenSim files are on disk, not in memory."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from synergysim.emg.activations import compute_activations
+from synergysim.emg.trials import Trial
+from synergysim.study import stages
+from synergysim.study.config import as_config
+
+
+def test_run_activations_equal_the_whole_study_at_once(serial_run, small_study):
+    result, out = serial_run
+    study = small_study[0]
+    trials = result.tables["trials"]
+    recordings, given = [], {}
+    config = as_config(None)
+    for rel in sorted(trials["recording"].unique()):
+        recording = stages.read_recording(study / rel, study, config["reading"])
+        recording.source = rel
+        recordings.append(recording)
+        rows = trials[trials["recording"] == rel]
+        given[rel] = [Trial(index=int(r.trial), start_s=r.start_s, end_s=r.end_s, centre_s=r.centre_s)
+                      for r in rows.itertuples()]
+    direct = compute_activations(recordings, trials=given).table
+    run = result.tables["activations"]
+    keys = ["recording", "trial", "muscle"]
+    direct = direct.sort_values(keys, kind="mergesort").reset_index(drop=True)
+    np.testing.assert_array_equal(run[keys].to_numpy(), direct[keys].to_numpy())
+    np.testing.assert_allclose(run["feature"], direct["feature"], rtol=1e-12)
+    np.testing.assert_allclose(run["activation"], direct["activation"], rtol=1e-12)
+    assert result.extras["cutoff_hz"] == float(compute_activations(recordings, trials=given).cutoff_hz)
+
+
+def test_run_holds_paths_not_bytes(serial_run):
+    result, out = serial_run
+    figures = result.extras["localisation_png"]
+    assert figures and all(isinstance(path, Path) and path.is_file() for path in figures.values())
+    assert all(path.parent == out / "figures" / "localisation" for path in figures.values())
+    files = result.extras["opensim_files"]
+    assert len(files) == 2 * len(result.tables["trials"])
+    assert all(isinstance(path, Path) and path.parent == out / "opensim" and path.stat().st_size > 0
+               for path in files.values())
+
+
+def test_light_activity_has_no_curves_and_full_one_is_in_the_cache(small_study):
+    study = small_study[0]
+    config = stages.recording_config(as_config(None))
+    path = stages.find_recordings(study)[0]
+    value = stages.recording_unit(str(path), str(study), config)
+    activity = value["recordings"][0]["activity"]
+    assert activity.curves and activity.localisation is None  # the unit's share: curves, no localisation
+    light = stages.light_activity(activity)
+    assert light.curves is None and activity.curves  # a copy: the cached value keeps its curves
+    assert light.spectrum is activity.spectrum and light.trials == activity.trials
