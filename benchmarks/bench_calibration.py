@@ -42,15 +42,16 @@ def _tables(folder: Path):
     from synergysim.study.config import as_config
 
     config = as_config(None)
-    recording_config = {"reading": config["reading"], "trials": config["trials"], "report": {"dpi": 40}}
-    trials, files = {}, {}
+    recording_config = {**stages.recording_config(config), "report": {"dpi": 40}}
+    trials, activities = {}, []
     for path in stages.find_recordings(folder):
         relative = path.relative_to(folder).as_posix()
         value = stages.recording_unit(str(path), str(folder), recording_config)
         if "failure" in value:
             raise SystemExit(f"{relative}: {value['failure']}")
-        trials[relative], files[relative] = value["trials"], str(path)
-    activations = stages.study_activations(files, trials, str(folder), config)
+        trials[relative] = value["trials"]
+        activities.append(value["recordings"][0]["activity"])
+    activations = stages.study_activations(activities, config)
     return pd.DataFrame([row for rows in trials.values() for row in rows]), activations["table"]
 
 
