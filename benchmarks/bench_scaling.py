@@ -15,10 +15,11 @@ in one run:
   running 2,000 empty tasks.
 
 Projection for S subjects (4 recordings, 24 trials each) on W workers:
-``T(W) = S * (4 t_rec + 24 t_trial) / W + t_once + S * t_study + 28 S * o``, the study-level part run
+``T(W) = S * (4 t_rec + 24 t_trial) / W + t_once + S * t_study + 8 S * o``, the study-level part run
 serially and the scheduler's work (o per task) serialised on the scheduler. Adding workers stops
 paying when the parallel part per worker falls to the serial remainder: W* = S (4 t_rec + 24
-t_trial) / (t_once + S t_study + 28 S o). Results go to JSON (default ``bench_scaling.json`` beside this
+t_trial) / (t_once + S t_study + 8 S o) (8 tasks per subject: 4 recording units and 4 groups of a
+recording's trials). Results go to JSON (default ``bench_scaling.json`` beside this
 script).
 """
 
@@ -54,14 +55,20 @@ def _trial_dicts(activations) -> list[dict]:
 
 
 def _serial_run(subjects: int, scratch: Path):
-    from synergysim.study import run_study
+    """A serial ``synergysim run`` of a new study of ``subjects``, in a fresh process (so that each
+    measured run pays the one-time costs: imports, model builds): (study, activation table, wall s)."""
+    import subprocess
+    import sys
+
+    import pandas as pd
     from synergysim.synthetic import write_study
 
-    study = scratch / f"study{subjects}"
+    study, out = scratch / f"study{subjects}", scratch / f"out{subjects}"
     write_study(study, subjects=subjects, rest_s=2.0, seed=3)
     started = time.perf_counter()
-    result = run_study(study, None, out=scratch / f"out{subjects}", progress="none")
-    return study, result, time.perf_counter() - started
+    subprocess.run([sys.executable, "-m", "synergysim", "run", str(study), "--out", str(out), "--quiet"], check=True,
+                   stdout=subprocess.DEVNULL)
+    return study, pd.read_parquet(out / "activations.parquet"), time.perf_counter() - started
 
 
 def measure_units(small: int, large: int) -> dict:
@@ -75,7 +82,7 @@ def measure_units(small: int, large: int) -> dict:
     with tempfile.TemporaryDirectory() as folder:
         scratch = Path(folder)
         _, _, small_s = _serial_run(small, scratch)
-        study, result, large_s = _serial_run(large, scratch)
+        study, activations, large_s = _serial_run(large, scratch)
         config = default_config()
         files = stages.find_recordings(study)
         recording_s = []
@@ -83,7 +90,7 @@ def measure_units(small: int, large: int) -> dict:
             started = time.perf_counter()
             stages.recording_unit(str(path), str(study), config)
             recording_s.append(time.perf_counter() - started)
-        trials = _trial_dicts(result.tables["activations"])
+        trials = _trial_dicts(activations)
         trial_s = []
         for trial in trials[:16]:
             started = time.perf_counter()
@@ -118,7 +125,7 @@ def measure_dask_overhead(n_tasks: int = 2000) -> dict:
 def project(units: dict, overhead: float) -> list[dict]:
     rows = []
     parallel = RECORDINGS_PER_SUBJECT * units["recording_unit_s"] + TRIALS_PER_SUBJECT * units["trial_unit_s"]
-    tasks = RECORDINGS_PER_SUBJECT + TRIALS_PER_SUBJECT
+    tasks = 2 * RECORDINGS_PER_SUBJECT  # a recording unit and its trials' group (executors.run_units)
     for factor in (1, 10, 100):
         s = PAPER_SUBJECTS * factor
         serial_rest = units["one_time_s"] + s * units["study_level_s_per_subject"] + s * tasks * overhead

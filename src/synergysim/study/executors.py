@@ -69,6 +69,12 @@ class DaskExecutor:
                                              host="127.0.0.1", dashboard_address=None)
             self.client = Client(self._cluster)
             self.description = {"mode": "dask-local-cluster", "workers": int(workers)}
+        self._warm_up = []  # each worker imports what the units need now, while this process hashes the inputs
+        try:
+            for address in self.client.scheduler_info()["workers"]:
+                self._warm_up.append(self.client.submit(import_unit_modules, workers=[address], pure=False))
+        except Exception:  # a warm-up that cannot be sent only costs the first units the imports
+            pass
 
     def run(self, function, calls):
         from distributed import as_completed
@@ -92,6 +98,16 @@ class DaskExecutor:
         self.client.close()
         if self._cluster is not None:
             self._cluster.close()
+
+
+def import_unit_modules() -> None:
+    """Import the modules the units run (readers, EMG, figures, the model and OpenSim, the
+    searches): a worker's first units would otherwise pay about 3 s of imports."""
+    import importlib
+
+    for name in ("synergysim.study.stages", "synergysim.io", "synergysim.emg.trials", "synergysim.emg.activations",
+                 "synergysim.report.figures", "synergysim.protocol", "synergysim.evolve", "sklearn.cluster"):
+        importlib.import_module(name)
 
 
 def make_executor(workers, scheduler):

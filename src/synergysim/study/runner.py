@@ -137,8 +137,8 @@ def run_study(path, config=None, *, out=None, workers=None, scheduler=None, resu
     executor = None
     try:
         relative = {f.relative_to(root).as_posix(): f for f in files}
+        executor = make_executor(workers, scheduler)  # a cluster's workers warm up while the inputs are hashed
         hashes = {rel: _input_hash(f) for rel, f in relative.items()}
-        executor = make_executor(workers, scheduler)
         progress.log(f"study {root}: {len(relative)} file(s); execution {executor.description['mode']}")
         tables, extras = run_pipeline(root, relative, hashes, config, executor=executor, cache=cache,
                                    progress=progress, counts=counts, out=out)
