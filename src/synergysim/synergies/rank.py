@@ -48,6 +48,19 @@ def choose_n_synergies(fits: dict[int, NMFResult], *, vaf_threshold: float = VAF
     return max(fits)
 
 
+def named_matrix(X, muscles=None) -> tuple[np.ndarray, list[str]]:
+    """X (array or DataFrame, samples x muscles) checked (:func:`check_matrix`) and its muscle
+    names: ``muscles``, a DataFrame's columns, or m1, m2 ...; InputError when they do not match."""
+    if isinstance(X, pd.DataFrame):
+        muscles = list(map(str, X.columns)) if muscles is None else list(muscles)
+        X = X.to_numpy(float)
+    X = check_matrix(X)
+    muscles = [f"m{i + 1}" for i in range(X.shape[1])] if muscles is None else list(muscles)
+    if len(muscles) != X.shape[1]:
+        raise InputError("muscles", f"{len(muscles)} names for {X.shape[1]} columns")
+    return X, muscles
+
+
 def extract_synergies(X, *, vaf_threshold: float = VAF_THRESHOLD, muscle_vaf_threshold: float | None = None,
                       n_synergies: int | None = None, max_synergies: int | None = None, n_restarts: int = 10,
                       random_state: int = 0, muscles=None) -> SynergyResult:
@@ -71,13 +84,7 @@ def extract_synergies(X, *, vaf_threshold: float = VAF_THRESHOLD, muscle_vaf_thr
     """
     if not 0 < vaf_threshold <= 1:
         raise InputError("vaf_threshold", f"must lie in (0, 1], got {vaf_threshold}")
-    if isinstance(X, pd.DataFrame):
-        muscles = list(map(str, X.columns)) if muscles is None else list(muscles)
-        X = X.to_numpy(float)
-    X = check_matrix(X)
-    muscles = [f"m{i + 1}" for i in range(X.shape[1])] if muscles is None else list(muscles)
-    if len(muscles) != X.shape[1]:
-        raise InputError("muscles", f"{len(muscles)} names for {X.shape[1]} columns")
+    X, muscles = named_matrix(X, muscles)
     top = X.shape[1] if max_synergies is None else min(int(max_synergies), X.shape[1])
     ranks = [int(n_synergies)] if n_synergies is not None else list(range(1, top + 1))
     fits: dict[int, NMFResult] = {}

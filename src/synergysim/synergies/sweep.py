@@ -29,8 +29,8 @@ import numpy as np
 import pandas as pd
 
 from synergysim.errors import InputError
-from synergysim.synergies.nmf import NMFResult, check_matrix, fitting, nmf_once, nmf_result
-from synergysim.synergies.rank import VAF_THRESHOLD, SynergyResult, choose_n_synergies
+from synergysim.synergies.nmf import NMFResult, fitting, nmf_once, nmf_result
+from synergysim.synergies.rank import VAF_THRESHOLD, SynergyResult, choose_n_synergies, named_matrix
 
 #: Columns of the synergy table: one row per scope, synergy and muscle of the chosen number.
 SYNERGY_COLUMNS = ["scope", "n_synergies", "synergy", "muscle", "weight", "vaf"]
@@ -100,13 +100,7 @@ def sweep_synergies(X, *, vaf_threshold: float = VAF_THRESHOLD, muscle_vaf_thres
     for name, value in (("tol", tol), ("restart_tolerance", restart_tolerance)):
         if not value >= 0:
             raise InputError(name, f"must be zero or positive, got {value}")
-    if isinstance(X, pd.DataFrame):
-        muscles = list(map(str, X.columns)) if muscles is None else list(muscles)
-        X = X.to_numpy(float)
-    X = check_matrix(X)
-    muscles = [f"m{i + 1}" for i in range(X.shape[1])] if muscles is None else list(muscles)
-    if len(muscles) != X.shape[1]:
-        raise InputError("muscles", f"{len(muscles)} names for {X.shape[1]} columns")
+    X, muscles = named_matrix(X, muscles)
     if n_synergies is not None and not 1 <= int(n_synergies) <= X.shape[1]:
         raise InputError("n_synergies", f"must be 1 to {X.shape[1]} (the number of muscles), got {n_synergies}")
     top = X.shape[1] if max_synergies is None else min(int(max_synergies), X.shape[1])
