@@ -7,6 +7,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from synergysim.emg.activations import compute_activations
 from synergysim.emg.trials import Trial
@@ -58,3 +59,41 @@ def test_light_activity_has_no_curves_and_full_one_is_in_the_cache(small_study):
     light = stages.light_activity(activity)
     assert light.curves is None and activity.curves  # a copy: the cached value keeps its curves
     assert light.spectrum is activity.spectrum and light.trials == activity.trials
+
+
+def test_a_recording_without_an_activations_muscle_fails_alone(tmp_path):
+    """``[activations] muscles`` naming a muscle one recording lacks: that recording is a failure
+    row (stage activations, the muscle named) and the others are analysed (exit 3)."""
+    import pandas as pd
+
+    from synergysim import run_study
+    from synergysim.synthetic import write_study
+
+    study = tmp_path / "study"
+    write_study(study, subjects=1, angles=(20, 60), trials=3, seed=5)
+    lacking = next(study.rglob("*60deg.csv"))
+    pd.read_csv(lacking).drop(columns=["TA"]).to_csv(lacking, index=False)
+    config = {"activations": {"muscles": ["RF", "VL", "VM", "ST", "BF", "MG", "TA"]},
+              "evolve": {"solver": "static-opt"}, "report": {"dpi": 30, "leg_picture": False}}
+    result = run_study(study, config, progress="none")
+    assert result.exit_code == 3
+    [failure] = result.tables["failures"].to_dict(orient="records")
+    assert failure["file"].endswith("60deg.csv") and failure["stage"] == "activations" and "TA" in failure["reason"]
+    assert set(result.tables["activations"]["knee_angle_deg"]) == {20.0}
+    assert len(result.tables["torques"]) == 3
+
+
+def test_a_share_gone_from_the_cache_is_a_clear_error(tmp_path, monkeypatch):
+    """The curves of a recording are read back from the unit cache; a cache that lost them (a
+    folder cleaned during the run) is an InputError naming the recording, not a traceback."""
+    from synergysim import run_study
+    from synergysim.errors import InputError
+    from synergysim.study.store import UnitCache
+    from synergysim.synthetic import write_study
+
+    study = tmp_path / "study"
+    write_study(study, subjects=1, angles=(20,), trials=3, seed=6)
+    monkeypatch.setattr(UnitCache, "peek", lambda self, kind, key: UnitCache.MISSING)
+    with pytest.raises(InputError) as error:
+        run_study(study, {"evolve": {"solver": "static-opt"}}, out=tmp_path / "out", progress="none")
+    assert error.value.source.endswith("20deg.csv") and "without --resume" in error.value.reason
