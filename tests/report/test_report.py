@@ -54,6 +54,20 @@ def test_report_is_self_contained_with_every_section(run_with_a_failure):
     assert page.count("<details><summary>Supine/") == 1
     # the leg section names the model muscles each channel drives (from provenance)
     assert "Channels driving the model" in page and "<td>vas_lat_r</td>" in page
+    assert "<td>static-opt</td>" in page  # the solver at the glance
+
+
+def test_the_glance_says_which_ga_ran():
+    """The comparison table's ``batched`` column, in words (the default batches every GA run)."""
+    import pandas as pd
+
+    from synergysim.report.html import _solver_text
+
+    ga = {"evolve": {"solver": "ga"}}
+    assert _solver_text(ga, pd.DataFrame({"batched": [True, True]})).startswith("ga (batched: every run")
+    assert _solver_text(ga, pd.DataFrame({"batched": [False]})) == "ga (pymoo, one run at a time)"
+    assert _solver_text(ga, pd.DataFrame({"batched": [True, False]})) == "ga (batched and pymoo runs)"
+    assert _solver_text({"evolve": {"solver": "cmaes"}}, pd.DataFrame({"batched": [False]})) == "cmaes"
 
 
 def test_localisation_figures_past_the_inline_ones_are_small_thumbnails_linked_to_the_full_figure(run_with_a_failure):

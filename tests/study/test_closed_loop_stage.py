@@ -61,6 +61,7 @@ def test_the_stage_is_off_by_default(run_off):
     assert not list(out.glob("closed_loop*"))
     assert "closed_loop" not in result.provenance["cache"]
     assert 'id="closed_loop"' not in (out / "report.html").read_text()
+    assert 'href="#closed_loop"' not in (out / "report.html").read_text()
 
 
 def test_the_stage_leaves_the_other_tables_unchanged(run_off, run_on):
@@ -184,6 +185,8 @@ def test_the_report_is_written_again_from_the_tables_alone(run_on, tmp_path):
     page = (folder / "report.html").read_text()
     start = page.index('<h2 id="closed_loop">')
     assert page[start:page.index("<h2", start + 1)].count("data:image/png;base64,") == 2
+    nav = page[page.index("<nav>"):page.index("</nav>")]  # linked from the top, after the synergies
+    assert nav.index('href="#synergies"') < nav.index('href="#closed_loop"') < nav.index('href="#leg"')
 
 
 @pytest.mark.parametrize(("options", "message"), [

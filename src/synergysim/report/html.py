@@ -100,6 +100,18 @@ def _table(frame: pd.DataFrame | None, *, max_rows: int = 60, float_format="{:.3
     return text
 
 
+def _solver_text(config: dict, comparison: pd.DataFrame) -> str:
+    """The evolve solver, and for the GA which implementation ran (the comparison table's
+    ``batched`` column: the vectorised GA of every run of a recording's trials, or pymoo's per run)."""
+    solver = str(config.get("evolve", {}).get("solver", ""))
+    if solver != "ga" or "batched" not in comparison or comparison.empty:
+        return solver
+    batched = comparison["batched"].astype(bool)
+    if batched.all():
+        return "ga (batched: every run of a recording's trials in one vectorised GA, each run its own seed)"
+    return "ga (pymoo, one run at a time)" if not batched.any() else "ga (batched and pymoo runs)"
+
+
 def _kv(pairs) -> str:
     rows = "".join(f"<tr><th>{html.escape(str(k))}</th><td>{html.escape(str(v))}</td></tr>" for k, v in pairs)
     return f'<table class="kv">{rows}</table>'
@@ -268,7 +280,12 @@ def write_report(out) -> Path:
                 f'run {html.escape(str(provenance.get("started", "")))} to {html.escape(str(provenance.get("finished", "")))} UTC, '
                 f'synergysim {html.escape(str(provenance.get("synergysim", "")))}. After Feldotto et al. (2022), '
                 '<i>Evaluating Muscle Synergies with EMG Data and Physics Simulation in the Neurorobotics Platform</i>.</p>')
-    body.append("<nav>" + "".join(f'<a href="#{key}">{html.escape(title)}</a>' for key, title in SECTIONS) + "</nav>")
+    sections = list(SECTIONS)
+    if "closed_loop_fit" in tables:  # the closed-loop section, after the synergies, only when the run has it
+        from synergysim.report.closed_loop_section import SECTION as CLOSED_LOOP
+
+        sections.insert([key for key, _ in sections].index("synergies") + 1, CLOSED_LOOP)
+    body.append("<nav>" + "".join(f'<a href="#{key}">{html.escape(title)}</a>' for key, title in sections) + "</nav>")
 
     # the study at a glance
     status = ('<span class="ok">every recording analysed</span>' if failures.empty else
@@ -282,7 +299,7 @@ def write_report(out) -> Path:
         ("activation method", config.get("activations", {}).get("method", "")),
         ("cut-off frequency (Hz)", "" if extras.get("cutoff_hz") is None else f"{extras['cutoff_hz']:.1f}"),
         ("torque method", config.get("torque", {}).get("method", "")),
-        ("evolve solver", config.get("evolve", {}).get("solver", "")),
+        ("evolve solver", _solver_text(config, comparison)),
         ("execution", json.dumps(provenance.get("execution", {}))),
         ("wall time (s)", provenance.get("wall_time_s", "")),
     ]
