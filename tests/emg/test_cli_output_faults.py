@@ -9,6 +9,7 @@ import subprocess
 import numpy as np
 import pytest
 
+from helpers import mounted_tmpfs
 from synergysim.cli import main
 
 
@@ -22,26 +23,16 @@ def study_file(tmp_path, make_emg):
     return path
 
 
-def _mounted_tmpfs(folder, options: str):
-    if os.geteuid() != 0:
-        pytest.skip("mounting a small tmpfs needs root (this test runs as an ordinary user)")
-    folder.mkdir()
-    done = subprocess.run(["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(folder)], capture_output=True, text=True)
-    if done.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs here ({done.stderr.strip() or done.returncode})")
-    return folder
-
-
 @pytest.fixture
 def full_disk(tmp_path):
-    folder = _mounted_tmpfs(tmp_path / "full", "size=4k")
+    folder = mounted_tmpfs(tmp_path / "full", "size=4k")
     yield folder
     subprocess.run(["umount", str(folder)], check=False)
 
 
 @pytest.fixture
 def read_only_disk(tmp_path):
-    folder = _mounted_tmpfs(tmp_path / "ro", "ro,size=64k")
+    folder = mounted_tmpfs(tmp_path / "ro", "ro,size=64k")
     yield folder
     subprocess.run(["umount", str(folder)], check=False)
 

@@ -12,20 +12,9 @@ import subprocess
 import pandas as pd
 import pytest
 
+from helpers import FAST_TOML, mounted_tmpfs
 from synergysim.cli import main
 from synergysim.report import read_tables
-
-FAST_TOML = """
-[evolve]
-solver = "static-opt"
-[model]
-opensim_files = false
-[calibration]
-enabled = "off"
-[report]
-dpi = 30
-leg_picture = false
-"""
 
 UNIT_LINE = re.compile(r"^synergysim: (recording|activations|trial|analyses) \d+/\d+ (\S+): (cached|computed)")
 
@@ -62,23 +51,13 @@ def _one_error_line(code, lines, *needles):
     return errors[0]
 
 
-def _mounted_tmpfs(folder, options: str):
-    if os.geteuid() != 0:
-        pytest.skip("mounting a small tmpfs needs root (this test runs as an ordinary user)")
-    folder.mkdir()
-    done = subprocess.run(["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(folder)], capture_output=True, text=True)
-    if done.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs here ({done.stderr.strip() or done.returncode})")
-    return folder
-
-
 @pytest.fixture
 def tmpfs(tmp_path):
     """A function mounting a tmpfs with the given options under tmp_path (unmounted afterwards)."""
     mounted = []
 
     def mount(name, options):
-        mounted.append(_mounted_tmpfs(tmp_path / name, options))
+        mounted.append(mounted_tmpfs(tmp_path / name, options))
         return mounted[-1]
 
     yield mount

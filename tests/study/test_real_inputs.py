@@ -14,22 +14,10 @@ import pandas as pd
 import pytest
 from scipy.signal import butter, sosfilt
 
+from helpers import FAST_TOML
 from io_files import write_c3d
 from synergysim.cli import main
 from synergysim.recording import CANONICAL_MUSCLES
-
-#: Fast stages (static optimisation, no OpenSim files, no leg picture, no calibration).
-FAST_TOML = """
-[evolve]
-solver = "static-opt"
-[model]
-opensim_files = false
-[calibration]
-enabled = "off"
-[report]
-dpi = 30
-leg_picture = false
-"""
 
 RATE_HZ = 2000.0
 HOLDS_S = (3.0, 3.0, 3.0)  # the no-rest recordings: three holds with short pauses
