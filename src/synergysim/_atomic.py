@@ -31,12 +31,17 @@ FILE_MODE = 0o666 & ~_umask()
 
 
 @contextmanager
-def atomic_open(path, mode: str = "wb", *, encoding: str | None = None, newline: str | None = None):
+def atomic_open(path, mode: str = "wb", *, encoding: str | None = None, newline: str | None = None,
+                durable: bool = True):
     """Open a temporary file beside ``path`` for writing; on a clean exit it replaces ``path``.
 
     ``mode`` is ``"wb"`` or ``"w"`` (text, ``encoding`` defaults to UTF-8). The data are flushed
-    and fsync'ed before the rename. On an exception the temporary file is removed and ``path``
-    keeps its old content (or stays absent).
+    and, when ``durable`` (the default), fsync'ed before the rename, so the new content survives a
+    power loss as well as a killed process. ``durable=False`` skips the fsync (about 1-2 ms a file
+    on this project's machines): the rename is still atomic for a killed process, but after a power
+    loss the file may be empty or partly written, so only a file that is checked when read (the
+    study's unit cache entries, each with its CRC) may be written so. On an exception the temporary
+    file is removed and ``path`` keeps its old content (or stays absent).
     """
     if mode not in ("w", "wb"):
         raise ValueError(f"mode must be 'w' or 'wb', got {mode!r}")
@@ -49,7 +54,8 @@ def atomic_open(path, mode: str = "wb", *, encoding: str | None = None, newline:
             os.chmod(temporary, FILE_MODE)
             yield stream
             stream.flush()
-            os.fsync(stream.fileno())
+            if durable:
+                os.fsync(stream.fileno())
         os.replace(temporary, path)
     except BaseException:
         try:
@@ -59,9 +65,9 @@ def atomic_open(path, mode: str = "wb", *, encoding: str | None = None, newline:
         raise
 
 
-def atomic_write_bytes(path, data: bytes) -> Path:
-    """Write ``data`` to ``path`` atomically; returns the path."""
-    with atomic_open(path, "wb") as stream:
+def atomic_write_bytes(path, data: bytes, *, durable: bool = True) -> Path:
+    """Write ``data`` to ``path`` atomically (``durable``: :func:`atomic_open`); returns the path."""
+    with atomic_open(path, "wb", durable=durable) as stream:
         stream.write(data)
     return Path(path)
 

@@ -1,10 +1,20 @@
 """Where a study's units run (in this process, or on Dask distributed) and how they are reused:
 each unit is looked up in the run's cache by its key, computed when missing, and cached as soon as
-it is done, so a killed run resumes without redoing a finished unit."""
+it is done, so a killed run resumes without redoing a finished unit.
+
+A unit is cached, and its files written to the output folder, by the process that computed it
+(:class:`UnitSink`: this one, or a worker of a local cluster, which sees the same folder), and
+only what the run holds of it comes back: the workers encode and write in parallel, and the
+client receives table rows and paths, not feature curves, figures and file bytes. On a running
+scheduler (whose workers may not see the output folder) the results come back whole and this
+process caches and writes them.
+"""
 
 from __future__ import annotations
 
 import logging
+from dataclasses import dataclass
+from typing import Callable
 
 from synergysim.errors import InputError
 from synergysim.study.store import UnitCache, check_cacheable
@@ -38,8 +48,39 @@ class MemoryCache(UnitCache):
         self._store.clear()
 
 
+@dataclass(frozen=True)
+class UnitSink:
+    """What becomes of a unit's result in the process that computed it: cached in the folder
+    cache at ``cache_root`` (a failure is not cached) and reduced by ``keep(unit_id, result)`` to
+    what the run holds (e.g. its files written to the output folder, their paths held instead of
+    their bytes). Plain data and module-level callables, so it travels to a worker."""
+
+    kind: str
+    cache_root: str
+    unit_version: str
+    keep: Callable | None = None
+
+    def __call__(self, unit_id: str, key: str, value: dict) -> dict:
+        if "failure" not in value:
+            UnitCache(self.cache_root, unit_version=self.unit_version).put(self.kind, key, value, unit=unit_id)
+        return value if self.keep is None else self.keep(unit_id, value)
+
+
+def sunk_unit(function, sink: UnitSink, unit_id: str, key: str, args: tuple) -> dict:
+    """``function(*args)``, cached and kept by ``sink`` where it ran (a task of :func:`run_units`)."""
+    return sink(unit_id, key, function(*args))
+
+
+def sunk_group(group_function, sink: UnitSink, members: list, arguments: list) -> list[dict]:
+    """``group_function(arguments)`` (one result per member ``(unit_id, key)``), each result cached
+    and kept by ``sink`` where it ran (a task of :func:`run_units`)."""
+    values = group_function(arguments)
+    return [sink(unit_id, key, value) for (unit_id, key), value in zip(members, values)]
+
+
 class SerialExecutor:
     description = {"mode": "serial"}
+    writes_where_computed = True  # the units' results are cached and written where they run
 
     def run(self, function, calls):
         for unit_id, args in calls:
@@ -57,6 +98,9 @@ class DaskExecutor:
         from distributed import Client, LocalCluster
 
         self._cluster = None
+        # a local cluster's workers see this process's folders: each caches and writes its units'
+        # results; a running scheduler's may not, so the results come back to be written here
+        self.writes_where_computed = scheduler is None
         if scheduler is not None:
             try:
                 self.client = Client(scheduler)  # the connect timeout of the Dask config (30 s by default)
@@ -121,6 +165,12 @@ def import_unit_modules() -> None:
         importlib.import_module(name)
 
 
+def writes_where_computed(executor, cache) -> bool:
+    """Whether units are cached and their files written by the process that computed them: a
+    folder cache (not a run without an output folder) and an executor whose workers see it."""
+    return bool(getattr(executor, "writes_where_computed", False)) and type(cache) is UnitCache
+
+
 def make_executor(workers, scheduler):
     if workers is not None and scheduler is not None:
         raise InputError("workers", "give either a number of workers (a local cluster) or a scheduler address (an existing one), not both")
@@ -140,6 +190,10 @@ def run_units(kind, units, function, *, executor, cache, progress, counts, group
     With ``group_of`` (unit_id -> group), the pending units of a group are computed in one call
     ``group_function(list of args) -> list of results`` (e.g. a recording's trials, their searches
     batched); each unit is still cached on its own, so a resumed run redoes only unfinished units.
+
+    With a folder cache and an executor whose workers see it (``writes_where_computed``), each
+    result is cached and kept where it was computed (:class:`UnitSink`), so ``function``,
+    ``group_function`` and ``keep`` must be picklable (module-level functions or their instances).
     """
     results = {}
     pending = []
@@ -153,22 +207,35 @@ def run_units(kind, units, function, *, executor, cache, progress, counts, group
             counts[kind]["cached"] += 1
             progress.advance(kind, unit_id, "cached")
     keys = {unit_id: key for unit_id, key, _ in pending}
+    sink = UnitSink(kind, str(cache.root), cache.unit_version, keep) if writes_where_computed(executor, cache) else None
     if group_of is None:
-        calls = [(unit_id, args) for unit_id, _, args in pending]
-        done = ({unit_id: value} for unit_id, value in executor.run(function, calls))
+        if sink is None:
+            calls = [(unit_id, args) for unit_id, _, args in pending]
+            done = ({unit_id: value} for unit_id, value in executor.run(function, calls))
+        else:
+            calls = [(unit_id, (function, sink, unit_id, key, args)) for unit_id, key, args in pending]
+            done = ({unit_id: value} for unit_id, value in executor.run(sunk_unit, calls))
     else:
         groups: dict = {}
-        for unit_id, _, args in pending:
-            groups.setdefault(group_of(unit_id), []).append((unit_id, args))
-        members = {group: [unit_id for unit_id, _ in items] for group, items in groups.items()}
-        calls = [(group, ([args for _, args in items],)) for group, items in groups.items()]
-        done = (group_results(members[group], value) for group, value in executor.run(group_function, calls))
+        for unit_id, key, args in pending:
+            groups.setdefault(group_of(unit_id), []).append((unit_id, key, args))
+        members = {group: [unit_id for unit_id, _, _ in items] for group, items in groups.items()}
+        if sink is None:
+            calls = [(group, ([args for _, _, args in items],)) for group, items in groups.items()]
+            done = (group_results(members[group], value) for group, value in executor.run(group_function, calls))
+        else:
+            calls = [(group, (group_function, sink, [(unit_id, key) for unit_id, key, _ in items],
+                              [args for _, _, args in items])) for group, items in groups.items()]
+            done = (group_results(members[group], value) for group, value in executor.run(sunk_group, calls))
     for values in done:
         for unit_id, value in values.items():
             counts[kind]["computed"] += 1
-            if "failure" not in value:
-                cache.put(kind, keys[unit_id], value, unit=unit_id)
-            results[unit_id] = value if keep is None else keep(unit_id, value)
+            if sink is not None:  # cached and kept where it was computed (or a lost worker's failure)
+                results[unit_id] = value
+            else:
+                if "failure" not in value:
+                    cache.put(kind, keys[unit_id], value, unit=unit_id)
+                results[unit_id] = value if keep is None else keep(unit_id, value)
             if "failure" not in value:
                 seconds = value.get("seconds")
                 progress.advance(kind, unit_id, "computed" if seconds is None else f"computed ({seconds:.2f} s)")

@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import re
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 
 import pandas as pd
@@ -20,7 +21,7 @@ from synergysim.errors import InputError
 from synergysim.study import stages
 from synergysim.study.calibration import calibration_mode, tables as calibration_tables
 from synergysim.study.config import section_hash
-from synergysim.study.executors import run_units, study_unit
+from synergysim.study.executors import run_units, study_unit, writes_where_computed
 from synergysim.study.store import UnitCache, atomic_write_bytes, file_sha256, text_sha256, write_table
 
 FAILURE_COLUMNS = ["file", "stage", "reason"]
@@ -58,7 +59,7 @@ def run_pipeline(root, relative, hashes, config, *, executor, cache, progress, c
         key = text_sha256("recording", stages.UNIT_VERSION, rel, hashes[rel], recording_section)
         units.append((rel, key, (str(file), str(root), recording_config)))
     recording_results = run_units("recording", units, stages.recording_unit, executor=executor, cache=cache,
-                                  progress=progress, counts=counts, keep=_recording_keeper(out))
+                                  progress=progress, counts=counts, keep=_RecordingKeeper(out))
     good = {}  # recording id -> its rows (each sheet of a workbook is a recording: file.xlsx[Sheet])
     file_of = {}  # recording id -> the study file holding it
     for rel in relative:
@@ -127,9 +128,12 @@ def run_pipeline(root, relative, hashes, config, *, executor, cache, progress, c
         osim_dir = (out / "calibration") if out is not None else Path(scratch)
         subject_models = _calibrated_models(calibration, config["model"], osim_dir)
         stems = _opensim_stems(sorted(good))
+        # the units write their OpenSim files into OUT/opensim/ where they run, when they cache there
+        opensim_folder = out / "opensim" if out is not None and writes_where_computed(executor, cache) else None
         trial_results, trial_units = _trial_results(activation_table, config, model_section, subject_models,
                                                     calibration, executor=executor, cache=cache, progress=progress,
-                                                    counts=counts, keep=_trial_keeper(out, stems))
+                                                    counts=counts, keep=_TrialKeeper(out, stems),
+                                                    opensim_folder=opensim_folder, stems=stems)
     rows = {name: [] for name in ("torques", "torque_muscles", "evolved", "comparison")}
     opensim_files = {}
     for unit_id, _, _ in trial_units:
@@ -246,26 +250,40 @@ def _calibrated_models(calibration, model_options: dict, folder: Path) -> dict[s
     return models
 
 
-def _recording_keeper(out):
+@dataclass(frozen=True)
+class _RecordingKeeper:
     """What the run holds of a recording unit: its activity share without the feature curves
-    (read back from the cache once the cut-off is known) and, with an output folder, its
-    localisation figure written to ``OUT/figures/localisation/`` (its path held, not its bytes)."""
-    def keep(rel, value):
+    (read back from the cache once the cut-off is known) and, with an output folder ``out``, its
+    localisation figure written to ``OUT/figures/localisation/`` (its path held, not its bytes).
+    Runs where the unit ran (:class:`synergysim.study.executors.UnitSink`)."""
+
+    out: Path | None
+
+    def __call__(self, rel, value):
         parts = []
         for part in value.get("recordings") or []:
             part = dict(part)
             if "activity" in part:
                 part["activity"] = stages.light_activity(part["activity"])
-            if out is not None and part.get("localisation_png"):
-                part["localisation_png"] = atomic_write_bytes(out / "figures" / "localisation" / localisation_png_name(part["id"]),
-                                                              part["localisation_png"])
+            if self.out is not None and part.get("localisation_png"):
+                part["localisation_png"] = _written(self.out / "figures" / "localisation" / localisation_png_name(part["id"]),
+                                                    part["localisation_png"])
             parts.append(part)
         value = {**value, "recordings": parts} if parts else value
         if len(parts) == 1 and "localisation_png" in value:
             value["localisation_png"] = parts[0].get("localisation_png")
         return value
 
-    return keep
+
+def _written(path: Path, data: bytes) -> Path:
+    """``path`` holding ``data``: written atomically unless it already holds them (the unit wrote it
+    where it ran, or an earlier run of this folder did)."""
+    try:
+        if path.stat().st_size == len(data) and path.read_bytes() == data:
+            return path
+    except OSError:  # absent or unreadable: written below (a write that fails says why)
+        pass
+    return atomic_write_bytes(path, data)
 
 
 def localisation_png_name(recording: str) -> str:
@@ -273,25 +291,31 @@ def localisation_png_name(recording: str) -> str:
     return recording.replace("/", "__") + ".png"
 
 
-def _trial_keeper(out, stems):
-    """What the run holds of a trial unit: with an output folder, its OpenSim files written to
-    ``OUT/opensim/`` (their paths held, not their bytes)."""
-    def keep(unit_id, value):
+@dataclass(frozen=True)
+class _TrialKeeper:
+    """What the run holds of a trial unit: with an output folder ``out``, its OpenSim files in
+    ``OUT/opensim/`` (their paths held, not their bytes; written by the unit where it ran, or here
+    from its cached bytes). Runs where the unit ran (:class:`synergysim.study.executors.UnitSink`)."""
+
+    out: Path | None
+    stems: dict
+
+    def __call__(self, unit_id, value):
         files = value.get("opensim_files")
-        if out is None or not files:
+        if self.out is None or not files:
             return value
         rel, trial = unit_id.rsplit("#", 1)
-        written = {ending: atomic_write_bytes(out / "opensim" / f"{stems[rel]}_trial{trial}_{ending}", data)
+        written = {ending: _written(self.out / "opensim" / f"{self.stems[rel]}_trial{trial}_{ending}", data)
                    for ending, data in files.items()}
         return {**value, "opensim_files": written}
 
-    return keep
-
 
 def _trial_results(activation_table, config, model_section, subject_models, calibration, *, executor, cache,
-                   progress, counts, keep=None):
+                   progress, counts, keep=None, opensim_folder=None, stems=None):
     """The trial units (torque, OpenSim files, evolved patterns) of every trial: each calibrated
-    subject's on its calibrated model with its calibrated activations, the others on the generic model."""
+    subject's on its calibrated model with its calibrated activations, the others on the generic model.
+    With ``opensim_folder``, each unit writes its OpenSim files there itself (``<stem>_trial<n>_...``,
+    ``stems`` by recording; not part of the unit's key)."""
     from synergysim.study.calibration import calibrated_activations
 
     base_config = {"model": config["model"], "torque": config["torque"], "evolve": config["evolve"]}
@@ -317,7 +341,8 @@ def _trial_results(activation_table, config, model_section, subject_models, cali
             payload["model_label"] = label
         unit_id = f"{rel}#{int(trial)}"
         key = text_sha256("trial", stages.UNIT_VERSION, unit_id, json.dumps(payload, sort_keys=True, default=str), section)
-        trial_units.append((unit_id, key, (payload, trial_config)))
+        target = None if opensim_folder is None else (str(opensim_folder), f"{stems[rel]}_trial{int(trial)}")
+        trial_units.append((unit_id, key, (payload, trial_config, target)))
     results = run_units("trial", trial_units, stages.trial_unit, executor=executor, cache=cache, progress=progress,
                          counts=counts, group_of=_trial_group, group_function=_trials_of_group, keep=keep)
     return results, trial_units
@@ -329,9 +354,10 @@ def _trial_group(unit_id: str) -> str:
 
 
 def _trials_of_group(arguments) -> list[dict]:
-    """The trial units of one recording (``[(payload, config), ...]``, one model) in one call
-    (:func:`stages.trials_unit`: its searches batched)."""
-    return stages.trials_unit([payload for payload, _ in arguments], arguments[0][1])
+    """The trial units of one recording (``[(payload, config, OpenSim files' target), ...]``, one
+    model) in one call (:func:`stages.trials_unit`: its searches batched)."""
+    return stages.trials_unit([payload for payload, _, _ in arguments], arguments[0][1],
+                              opensim_targets=[target for _, _, target in arguments])
 
 
 #: The measured columns of the trials table that the torques table repeats.

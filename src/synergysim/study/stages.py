@@ -518,7 +518,7 @@ def torque_methods(method: str) -> list[str]:
     return list(TORQUE_METHODS) if method == "both" else [method]
 
 
-def trial_unit(trial: dict, config: dict) -> dict:
+def trial_unit(trial: dict, config: dict, opensim_target=None) -> dict:
     """Knee torque of one trial's natural activations and the evolved patterns with the same torque.
 
     ``trial``: ``{"recording", "subject", "knee_angle_deg", "position", "trial", "activations": {muscle: value}}``
@@ -529,12 +529,15 @@ def trial_unit(trial: dict, config: dict) -> dict:
     is false, ``opensim_files``: the trial as OpenSim files (``{"controls.sto": bytes,
     "coordinates.mot": bytes}``, :func:`synergysim.model.opensim_files.write_trial_files`), or
     ``{"failure": {"stage", "reason"}}`` (with the rows done before the failure).
+    ``opensim_target``: ``(folder, stem)`` to write the OpenSim files into as well
+    (``<folder>/<stem>_controls.sto``, ...: the run's ``OUT/opensim/``), or None.
     """
-    return trials_unit([trial], config)[0]
+    return trials_unit([trial], config, opensim_targets=[opensim_target])[0]
 
 
-def trials_unit(trials: list[dict], config: dict) -> list[dict]:
-    """:func:`trial_unit` of several trials (a recording's, on the same model), in their order.
+def trials_unit(trials: list[dict], config: dict, *, opensim_targets=None) -> list[dict]:
+    """:func:`trial_unit` of several trials (a recording's, on the same model), in their order
+    (``opensim_targets``: each one's ``opensim_target``, or None).
 
     With ``[evolve] batched`` (``"auto"``: the ga with the static evaluator), every run of every
     trial is evolved in one :func:`synergysim.evolve.evolve_trials_batched` call; each run keeps
@@ -543,9 +546,9 @@ def trials_unit(trials: list[dict], config: dict) -> list[dict]:
     """
     batched = evolve_batched(config["evolve"])
     values, pending = [], []
-    for trial in trials:
+    for trial, target in zip(trials, opensim_targets or [None] * len(trials)):
         trial_started = time.perf_counter()
-        value, context = _trial_torques(trial, config)
+        value, context = _trial_torques(trial, config, opensim_target=target)
         if context is not None and not batched:
             try:
                 value["evolved"], value["comparison"] = _evolve_trial(*context, config)
@@ -589,7 +592,7 @@ def evolve_batched(evolve: dict) -> bool:
     return bool(batched)
 
 
-def _trial_torques(trial: dict, config: dict):
+def _trial_torques(trial: dict, config: dict, *, opensim_target=None):
     """One trial's torque rows and OpenSim files: ``(value, context)``, context the arguments of
     :func:`_evolve_trial` (None when the trial failed; value then holds the failure)."""
     unit_id = f"{trial['recording']}#{trial['trial']}"
@@ -637,7 +640,7 @@ def _trial_torques(trial: dict, config: dict):
     done = {"torques": torque_rows, "torque_muscles": muscle_rows}
     if config["model"].get("opensim_files", True):
         try:
-            done["opensim_files"] = opensim_trial_files(model, angle, natural_dict)
+            done["opensim_files"] = opensim_trial_files(model, angle, natural_dict, target=opensim_target)
         except InputError as error:
             return {**_failure("opensim files", error), **done}, None
     return done, (keys, unit_id, angle, natural, target_torque, model)
@@ -654,12 +657,17 @@ def rest_torque(model, angle_deg: float) -> float:
         isometric_knee_torque(model, angle_deg, {}, include_gravity=False).knee_torque_nm))
 
 
-def opensim_trial_files(model, angle_deg: float, activations: dict) -> dict[str, bytes]:
+def opensim_trial_files(model, angle_deg: float, activations: dict, *, target=None) -> dict[str, bytes]:
     """A trial's model-muscle activations (``controls.sto``) and knee angle (``coordinates.mot``)
     as OpenSim files (:func:`synergysim.model.opensim_files.write_trial_files`), as bytes by the
-    file name's ending (the run writes them as ``OUT/opensim/<stem>_<ending>``)."""
+    file name's ending (the run writes them as ``OUT/opensim/<stem>_<ending>``). With ``target``
+    ``(folder, stem)`` they are written there (once, atomically), else into a scratch folder."""
     from synergysim.model.opensim_files import write_trial_files
 
+    if target is not None:
+        folder, stem = target
+        written = write_trial_files(model, angle_deg, model.model_activations(activations), folder, stem)
+        return {path.name.removeprefix(f"{stem}_"): path.read_bytes() for path in written.values()}
     with tempfile.TemporaryDirectory(prefix="synergysim-trial-") as folder:
         written = write_trial_files(model, angle_deg, model.model_activations(activations), folder, "trial")
         return {path.name.removeprefix("trial_"): path.read_bytes() for path in written.values()}

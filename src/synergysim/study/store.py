@@ -16,7 +16,13 @@ the units' code version). An entry holds data, never code (no pickle): a JSON ma
 arrays in an uncompressed ``.npz`` read with ``allow_pickle=False``, tables as Parquet bytes
 (:func:`entry_bytes`). It carries its own kind, unit, key and unit version, checked when it is
 read (:func:`read_entry`): an entry that is damaged, another unit's (copied over this one's name)
-or written by other units is not used; the unit is computed again and the run says so.
+or written by other units is not used; the unit is computed again and the run says so. Entries
+are therefore written without the fsync the outputs get (``durable=False``): one a power loss left
+torn is such a damaged entry, while a killed process leaves the old entry or the new one.
+
+Where a unit runs (this process, or a worker of a local cluster), its result is cached and its
+files written there (:class:`synergysim.study.executors.UnitSink`), and only what the run holds of
+it comes back.
 """
 
 from __future__ import annotations
@@ -63,11 +69,12 @@ def write_cause(error: OSError) -> str:
     return WRITE_CAUSES.get(error.errno, error.strerror or str(error))
 
 
-def atomic_write_bytes(path, data: bytes) -> Path:
-    """Write ``data`` to ``path`` atomically (:func:`synergysim._atomic.atomic_write_bytes`); a
-    failed write is an InputError naming the path and the cause, and leaves no partial file."""
+def atomic_write_bytes(path, data: bytes, *, durable: bool = True) -> Path:
+    """Write ``data`` to ``path`` atomically (:func:`synergysim._atomic.atomic_write_bytes`; not
+    ``durable``: without the fsync, for a file checked when read); a failed write is an InputError
+    naming the path and the cause, and leaves no partial file."""
     try:
-        return _atomic.atomic_write_bytes(path, data)
+        return _atomic.atomic_write_bytes(path, data, durable=durable)
     except OSError as error:
         raise InputError(path, f"cannot write: {write_cause(error)}") from None
 
@@ -149,6 +156,7 @@ CACHED_TYPES = ("dict, list, tuple, str, int, float, bool, None, bytes, numpy ar
                 "dataclasses Trial, RecordingActivity and CutoffResult")
 _ROWS = "synergysim rows"  # the column holding the rows of a table whose columns are all objects
 _MEMBER = re.compile(r"(manifest|m[0-9]+)\.npy")
+_PLAIN = (type(None), bool, int, str, float)  # the types that are JSON nodes of their own
 
 
 def _cached_dataclasses() -> dict[str, type]:
@@ -187,16 +195,18 @@ class _Encoder:
 
     def encode(self, value, where: str):
         kind = type(value)
-        if value is None or kind in (bool, int, str):
-            return value
-        if kind is float:
+        if kind in _PLAIN:
             return value
         if kind is list:
+            if all(type(item) in _PLAIN for item in value):  # a list of plain values is its own node
+                return list(value)
             return [self.encode(item, f"{where}[{i}]") for i, item in enumerate(value)]
         if kind is tuple:
             return {"$": "tuple", "items": [self.encode(item, f"{where}[{i}]") for i, item in enumerate(value)]}
         if kind is dict:
             if all(type(k) is str for k in value):
+                if all(type(v) in _PLAIN for v in value.values()):  # a table row: its values are their own nodes
+                    return {"$": "dict", "map": dict(value)}
                 return {"$": "dict", "map": {k: self.encode(v, f"{where}[{k!r}]") for k, v in value.items()}}
             return {"$": "dict", "items": [[self.encode(k, f"{where} key {k!r}"), self.encode(v, f"{where}[{k!r}]")]
                                            for k, v in value.items()]}
@@ -497,7 +507,9 @@ class UnitCache:
         """Cache ``value`` as the result of unit ``unit`` of ``kind`` with ``key`` (TypeError for a
         value holding a type not in :data:`CACHED_TYPES`; InputError when it cannot be written)."""
         data = entry_bytes(value, kind=kind, key=key, unit=unit, unit_version=self.unit_version)
-        atomic_write_bytes(self._path(kind, key), data)
+        # atomic, without the fsync: an entry a power loss left empty or torn fails its CRC when
+        # read, and the unit is computed again (a killed process leaves the old entry or the new one)
+        atomic_write_bytes(self._path(kind, key), data, durable=False)
 
     def keys(self, kind: str) -> set[str]:
         folder = self.root / kind
