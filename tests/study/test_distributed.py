@@ -1,4 +1,6 @@
-"""The same tables whether the units run serially in-process, on a Dask cluster, or in threads.
+"""The same tables whether the units run serially in-process, on a Dask cluster, or in threads;
+with ``--workers N`` (a local cluster) the workers cache their units and write their files where
+they run (:class:`synergysim.study.executors.UnitSink`), so the client receives rows and paths.
 
 Robust on a loaded 2-core machine: the cluster gets generous start-up and connection timeouts
 (its start, not its speed, is what may be slow), its workers have no profiler, and a run that
@@ -13,7 +15,8 @@ from concurrent.futures import ThreadPoolExecutor
 import pandas as pd
 
 from synergysim import run_study
-from synergysim.study import stages
+from synergysim.study import executors, stages
+from synergysim.study.store import UnitCache
 from synergysim.report import read_tables
 
 #: Dask settings of the test cluster: patient connections (a spawned worker importing distributed
@@ -67,3 +70,59 @@ def test_trial_units_in_threads_of_one_process_give_the_serial_rows(serial_run):
         serial = result.tables[name]
         pd.testing.assert_frame_equal(threaded.reset_index(drop=True)[list(serial.columns)], serial,
                                       check_exact=True, check_dtype=False, obj=name)
+
+
+def test_local_workers_cache_and_write_their_units_and_give_the_serial_folder(small_study, test_config, serial_run,
+                                                                             tmp_path, monkeypatch):
+    import dask
+
+    written_here = []  # the unit kinds this (the client) process cached
+    original_put = UnitCache.put
+
+    def put(self, kind, key, value, *, unit=None):
+        written_here.append(kind)
+        return original_put(self, kind, key, value, unit=unit)
+
+    monkeypatch.setattr(UnitCache, "put", put)
+    out = tmp_path / "out"
+    with dask.config.set(CLUSTER_CONFIG):
+        result = run_study(small_study[0], test_config, out=out, workers=2, progress="none")
+    assert result.tables["failures"].empty, result.tables["failures"].to_dict("records")
+    assert result.provenance["execution"] == {"mode": "dask-local-cluster", "workers": 2}
+    # the recording and trial units were cached by the workers, the study-level units here
+    assert "recording" not in written_here and "trial" not in written_here
+    assert {"activations", "analyses"} <= set(written_here)
+    serial_out = serial_run[1]
+    for kind, count in (("recording", 4), ("trial", 12)):
+        assert UnitCache(out / "cache").keys(kind) == UnitCache(serial_out / "cache").keys(kind)
+        assert len(UnitCache(out / "cache").keys(kind)) == count
+    # the unit outputs the workers wrote are the serial run's, byte for byte
+    for folder in ("opensim", "figures/localisation"):
+        names = sorted(p.name for p in (serial_out / folder).iterdir())
+        assert names and names == sorted(p.name for p in (out / folder).iterdir())
+        for name in names:
+            assert (out / folder / name).read_bytes() == (serial_out / folder / name).read_bytes(), name
+    serial, distributed = read_tables(serial_out), read_tables(out)
+    assert sorted(serial) == sorted(distributed)
+    for name in serial:
+        pd.testing.assert_frame_equal(distributed[name], serial[name], check_exact=True, obj=name)
+    # the run holds paths, not the files' bytes
+    assert all(not isinstance(data, bytes) for data in result.extras["opensim_files"].values())
+
+    # resumed serially, every unit the workers cached is reused and nothing is computed again
+    resumed = run_study(small_study[0], test_config, out=out, resume=True, progress="none")
+    assert all(kind["computed"] == 0 for kind in resumed.provenance["cache"].values()), resumed.provenance["cache"]
+    for name in serial:
+        pd.testing.assert_frame_equal(read_tables(out)[name], serial[name], check_exact=True, obj=name)
+
+
+def test_results_come_back_whole_where_the_workers_may_not_see_the_folder(tmp_path):
+    """A running scheduler's workers may not see the output folder; a run without a folder has no
+    folder cache: in both the client caches and writes (no sink)."""
+
+    class Remote:
+        writes_where_computed = False
+
+    assert executors.writes_where_computed(executors.SerialExecutor(), UnitCache(tmp_path / "cache"))
+    assert not executors.writes_where_computed(Remote(), UnitCache(tmp_path / "cache"))
+    assert not executors.writes_where_computed(executors.SerialExecutor(), executors.MemoryCache())
