@@ -13,6 +13,7 @@ process caches and writes them.
 from __future__ import annotations
 
 import logging
+import threading
 from dataclasses import dataclass
 from typing import Callable
 
@@ -86,7 +87,10 @@ class SerialExecutor:
         for unit_id, args in calls:
             yield unit_id, function(*args)
 
-    def close(self):
+    def close(self, *, wait: bool = True):
+        pass
+
+    def join(self):
         pass
 
 
@@ -98,6 +102,7 @@ class DaskExecutor:
         from distributed import Client, LocalCluster
 
         self._cluster = None
+        self._closing = None  # the thread that disconnects (close)
         # a local cluster's workers see this process's folders: each caches and writes its units'
         # results; a running scheduler's may not, so the results come back to be written here
         self.writes_where_computed = scheduler is None
@@ -144,15 +149,33 @@ class DaskExecutor:
                 value = {"failure": {"stage": "worker", "reason": f"{type(error).__name__}: {error}"}}
             yield futures[future], value
 
-    def close(self):
+    def close(self, *, wait: bool = True):
+        """Disconnect (and stop a local cluster). ``wait=False``: in a thread of its own, while
+        this process writes the outputs (a cluster's shutdown is mostly waiting, 1-2 s);
+        :meth:`join` waits for it. The description's worker count is taken first, in any case."""
+        if self._closing is not None:
+            if wait:
+                self.join()
+            return
         if self.description.get("workers") is None:
             try:  # the workers that were there at the end of the run
                 self.description["workers"] = len(self.client.nthreads())
             except (OSError, TimeoutError):  # a scheduler gone: the count stays unknown
                 pass
+        self._closing = threading.Thread(target=self._shut_down, name="synergysim-dask-close", daemon=True)
+        self._closing.start()
+        if wait:
+            self.join()
+
+    def _shut_down(self):
         self.client.close()
         if self._cluster is not None:
             self._cluster.close()
+
+    def join(self):
+        """Wait until :meth:`close` has disconnected (and stopped the local cluster)."""
+        if self._closing is not None:
+            self._closing.join()
 
 
 def import_unit_modules() -> None:

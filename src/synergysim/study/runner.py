@@ -136,25 +136,40 @@ def run_study(path, config=None, *, out=None, workers=None, scheduler=None, resu
               for kind in ("recording", "activations", "model", "calibration", "trial", "analyses", "leg")}
     executor = None
     try:
-        relative = {f.relative_to(root).as_posix(): f for f in files}
-        executor = make_executor(workers, scheduler)  # a cluster's workers warm up while the inputs are hashed
-        hashes = {rel: _input_hash(f) for rel, f in relative.items()}
-        progress.log(f"study {root}: {len(relative)} file(s); execution {executor.description['mode']}")
-        tables, extras = run_pipeline(root, relative, hashes, config, executor=executor, cache=cache,
-                                   progress=progress, counts=counts, out=out, odd_entries=odd_entries)
-        progress.stage("figures", 1)
-        figures = _study_figures(tables, extras, config)
-        progress.advance("figures", "study", "computed")
-    except OSError as error:  # a folder of OUT that cannot be made (the files' own faults are InputErrors)
-        raise _output_fault(error, out) from None
-    finally:
+        try:
+            relative = {f.relative_to(root).as_posix(): f for f in files}
+            executor = make_executor(workers, scheduler)  # a cluster's workers warm up while the inputs are hashed
+            hashes = _input_hashes(relative)
+            progress.log(f"study {root}: {len(relative)} file(s); execution {executor.description['mode']}")
+            tables, extras = run_pipeline(root, relative, hashes, config, executor=executor, cache=cache,
+                                          progress=progress, counts=counts, out=out, odd_entries=odd_entries)
+            executor.close(wait=False)  # a cluster stops while the figures are drawn and the outputs written
+            progress.stage("figures", 1)
+            figures = _study_figures(tables, extras, config)
+            progress.advance("figures", "study", "computed")
+        except OSError as error:  # a folder of OUT that cannot be made (the files' own faults are InputErrors)
+            raise _output_fault(error, out) from None
+    except BaseException:
         if executor is not None:
             executor.close()
+        raise
+    finally:
         progress.close()
+    try:
+        return _finish(out, executor, root=root, config=config, hashes=hashes, counts=counts, started=started,
+                       started_clock=started_clock, tables=tables, extras=extras, figures=figures,
+                       stage_seconds=progress.stage_seconds)
+    finally:
+        executor.join()
+
+
+def _finish(out, executor, *, root, config, hashes, counts, started, started_clock, tables, extras, figures,
+            stage_seconds) -> StudyResult:
+    """The run's provenance and result, its outputs written when it has a folder."""
     provenance = build_provenance(study=root, config=config, input_hashes=hashes, started=started,
                                   finished=utc_now(), execution=executor.description, cache=counts,
                                   model=extras["model"], model_files=extras["model_files"],
-                                  stage_seconds=progress.stage_seconds)
+                                  stage_seconds=stage_seconds)
     provenance["wall_time_s"] = round(time.perf_counter() - started_clock, 3)
     exit_code = EXIT_SOME_FAILED if len(tables["failures"]) else EXIT_OK
     result = StudyResult(tables=tables, figures=figures, provenance=provenance, config=config, out=out,
@@ -176,6 +191,15 @@ def _study_figures(tables, extras, config) -> dict:
         from synergysim.report.closed_loop_section import closed_loop_figures
         figures.update(closed_loop_figures(tables))
     return figures
+
+
+def _input_hashes(relative: dict[str, Path]) -> dict[str, str]:
+    """The sha256 of every study file (:func:`_input_hash`), two files at a time: hashlib and the
+    reads release the GIL, so a second core hashes too (a cluster's workers are still importing)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        return dict(zip(relative, pool.map(_input_hash, relative.values())))
 
 
 def _input_hash(path: Path) -> str:
