@@ -1,17 +1,29 @@
-"""Benchmark of issue 13, "the study at the speed of its input": a paper-scale study (17 subjects x
-4 angles x 6 trials = 68 recordings, about 600 MB of CSV) and a 16-recording one, run by the CLI
-from an empty output folder, against the time pandas takes to parse their files.
+"""Benchmark of issues 13 and 22, "the study at the speed of its input": the paper-scale study (17
+subjects x 4 angles x 6 trials = 68 recordings, about 600 MB of CSV) run by the CLI from an empty
+output folder, against the time pandas takes to parse its files; ``--workers 2`` against the
+serial run; the demo; each stage's share of a run, and the time a run spends writing its outputs.
 
-Measured in one run: pandas' parse of every file (the baseline), the serial run (wall time, peak
-RSS), ``--workers 2`` on the paper-scale study (wall time, peak RSS of its largest process, its
-tables compared with the serial run's, exactly), a ``--resume`` of the finished run (units
-recomputed: none), and the demo. The issue's limits: the paper-scale study in at most 4x pandas'
-parse, the demo in at most 15 s, peak memory at most 600 MB and the 68-recording study within 1.5x
-the memory of the 16-recording one, ``--workers 2`` at most 0.6x the serial time.
+Measured in one run of this script (one command):
 
-Run: ``python benchmarks/bench_study_scale.py [--data DIR] [--json PATH]``; DIR (default a new
-temporary folder) holds the studies (written once, reused) and the outputs. Prints Markdown for
-benchmarks/README.md and writes the raw results to ``bench_study_scale.json`` beside this script.
+1. pandas' parse of every file of the study (the floor of any run), twice;
+2. the serial run and the ``--workers 2`` run, interleaved and repeated (``--repeats``, default 2;
+   the order alternates), each with the load average before and after: on a shared machine the
+   ratio of neighbouring runs is what can be compared, not the seconds. Their tables are compared
+   exactly, and a ``--resume`` of the finished serial run must compute no unit;
+3. the demo (``synergysim demo``, its study written included);
+4. one serial run under cProfile of this source tree and, with ``--before SRC``, of another
+   (e.g. the ``src`` of main before a change), interleaved: each stage's share of the run, and the
+   seconds spent writing outputs (the unit cache, the OpenSim files, the localisation figures'
+   files, the tables, figure files and report; the PNG encoding of the study figures beside).
+
+The issue's limits: the paper-scale study in at most 4x pandas' parse, ``--workers 2`` at most 0.6x
+the serial time, the demo in at most 10 s on an idle machine.
+
+Run: ``python benchmarks/bench_study_scale.py [--data DIR] [--repeats 2] [--before SRC] [--json PATH]``
+(about 6 minutes on the 2-core machine when idle, 10-15 minutes under a load of 4-5; DIR, default
+a new temporary folder, holds the study, written once and reused, and the outputs). Prints
+Markdown for benchmarks/README.md and writes the raw results to ``bench_study_scale.json`` beside
+this script.
 """
 
 from __future__ import annotations
@@ -20,35 +32,74 @@ import argparse
 import json
 import os
 import shutil
+import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_study import _timed_subprocess  # noqa: E402  (the peak-RSS wrapper of the study benchmark)
+from bench_study import _PEAK_WRAPPER  # noqa: E402  (the peak-RSS wrapper of the study benchmark)
 
-#: study name -> (subjects, angles): 16 and 68 recordings of 6 trials
-STUDIES = {"16 recordings": (4, (0, 20, 60, 90)), "68 recordings (paper scale)": (17, (0, 20, 60, 90))}
+SOURCE = Path(__file__).resolve().parents[1] / "src"
+#: the paper's study: 17 subjects x 4 angles, 6 trials per recording
+SUBJECTS, ANGLES, TRIALS = 17, (0, 20, 60, 90), 6
+
+#: Where a run writes its outputs, as (file name ending, function name) in a cProfile: each call's
+#: cumulative time is writing (none of them calls another). ``keep``/``__call__``: the recording
+#: and trial keepers (localisation figures' and OpenSim files; a closure before issue 22, a class
+#: after); ``opensim_trial_files``: the trial's OpenSim files made and written.
+WRITERS = (("store.py", "put"), ("pipeline.py", "keep"), ("pipeline.py", "__call__"),
+           ("stages.py", "opensim_trial_files"), ("runner.py", "_write_outputs"))
+
+#: Profiles one serial run (argv: study, out, profile file) in a process whose source is PYTHONPATH's.
+_PROFILED_RUN = ("import cProfile, sys; from synergysim.study.runner import run_study; "
+                 "cProfile.run('run_study(sys.argv[1], out=sys.argv[2], progress=\"none\")', sys.argv[3])")
 
 
 def pandas_parse_seconds(study: Path) -> float:
-    """Seconds pandas' C parser takes to read every CSV file of the study (the floor of any run)."""
+    """Seconds pandas' C parser takes to read every CSV file of the study."""
     import pandas as pd
 
-    files = sorted(study.rglob("*.csv"))
     start = time.perf_counter()
-    for file in files:
+    for file in sorted(study.rglob("*.csv")):
         pd.read_csv(file)
     return time.perf_counter() - start
 
 
-def run(study: Path, out: Path, *extra) -> dict:
-    wall, peak_mb, code = _timed_subprocess([sys.executable, "-m", "synergysim", "run", str(study), "--out", str(out),
-                                            "--quiet", *map(str, extra)])
+def _environment(source: Path) -> dict:
+    return {**os.environ, "PYTHONPATH": str(source)}
+
+
+def timed(args, *, source: Path = SOURCE) -> dict:
+    """Wall seconds, CPU seconds of the command's tree (user + system), peak RSS of its largest
+    process (MB), exit code, and the 1-minute load average before and after."""
+    with tempfile.NamedTemporaryFile(suffix=".rss", delete=False) as handle:
+        peak_file = Path(handle.name)
+    load_before = os.getloadavg()[0]
+    cpu_before = os.times()
+    start = time.perf_counter()
+    completed = subprocess.run([sys.executable, "-c", _PEAK_WRAPPER, str(peak_file), *map(str, args)],
+                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=_environment(source))
+    wall = time.perf_counter() - start
+    cpu_after = os.times()
+    peak_kb = int(peak_file.read_text() or 0)
+    peak_file.unlink()
+    if completed.returncode not in (0, 3):
+        sys.stderr.write(completed.stderr)
+    cpu = (cpu_after.children_user - cpu_before.children_user) + (cpu_after.children_system - cpu_before.children_system)
+    return {"wall_s": round(wall, 2), "cpu_s": round(cpu, 1), "peak_rss_mb": round(peak_kb / 1024), "exit_code": completed.returncode,
+            "load_before": round(load_before, 2), "load_after": round(os.getloadavg()[0], 2)}
+
+
+def run(study: Path, out: Path, *extra, source: Path = SOURCE) -> dict:
+    if "--resume" not in extra:
+        shutil.rmtree(out, ignore_errors=True)
+    row = timed([sys.executable, "-m", "synergysim", "run", study, "--out", out, "--quiet", *extra], source=source)
     provenance = json.loads((out / "provenance.json").read_text())
-    return {"wall_s": round(wall, 2), "pipeline_s": provenance["wall_time_s"], "peak_rss_mb": round(peak_mb),
-            "exit_code": code, "stage_seconds": provenance.get("stage_seconds"), "cache": provenance.get("cache")}
+    row.update(pipeline_s=provenance["wall_time_s"], stage_seconds=provenance.get("stage_seconds"),
+               units_computed=sum(kind["computed"] for kind in provenance.get("cache", {}).values()))
+    return row
 
 
 def same_tables(out_a: Path, out_b: Path) -> bool:
@@ -65,68 +116,102 @@ def same_tables(out_a: Path, out_b: Path) -> bool:
     return True
 
 
+def profiled(study: Path, out: Path, source: Path) -> dict:
+    """One serial run under cProfile of ``source``: its stages' shares and its output writing."""
+    import pstats
+
+    shutil.rmtree(out, ignore_errors=True)
+    profile = out.with_suffix(".prof")
+    row = timed([sys.executable, "-c", _PROFILED_RUN, study, out, profile], source=source)
+    provenance = json.loads((out / "provenance.json").read_text())
+    stats = pstats.Stats(str(profile)).stats
+    total = max(ct for (_, _, _, ct, _) in stats.values())  # the run_study call
+    writing, figure_png = {}, 0.0
+    for (filename, _, function), (_, calls, _, cumulative, callers) in stats.items():
+        for ending, name in WRITERS:
+            if filename.endswith(ending) and function == name:  # two keepers of one name: summed
+                entry = writing.setdefault(f"{ending[:-3]}.{name}", {"calls": 0, "s": 0.0})
+                entry["calls"] += calls
+                entry["s"] = round(entry["s"] + cumulative, 2)
+        if filename.endswith("figures.py") and function == "figure_png":  # the study figures' PNGs
+            figure_png += sum(c[3] for caller, c in callers.items() if caller[2] == "_write_outputs")
+    writing_s = sum(entry["s"] for entry in writing.values())
+    stages = provenance.get("stage_seconds") or {}
+    return {**row, "source": str(source), "profiled_s": round(total, 1), "stage_seconds": stages,
+            "stage_shares": {k: round(v / provenance["wall_time_s"], 3) for k, v in stages.items()},
+            "pipeline_s": provenance["wall_time_s"], "writing": writing, "writing_s": round(writing_s, 2),
+            "study_figure_png_s": round(figure_png, 2), "writing_without_figure_png_s": round(writing_s - figure_png, 2)}
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--data", type=Path, default=None)
+    parser.add_argument("--data", type=Path, default=None, help="folder of the study and the outputs")
+    parser.add_argument("--repeats", type=int, default=2, help="serial / --workers 2 pairs, interleaved")
+    parser.add_argument("--before", type=Path, default=None, help="a src folder to profile as 'before'")
+    parser.add_argument("--subjects", type=int, default=SUBJECTS, help="fewer for a quick check of the script")
     parser.add_argument("--json", type=Path, default=Path(__file__).with_name("bench_study_scale.json"))
     args = parser.parse_args(argv)
+    sys.path.insert(0, str(SOURCE))
     from synergysim.simulation import write_study
 
     folder = args.data or Path(tempfile.mkdtemp(prefix="synergysim-scale-"))
     folder.mkdir(parents=True, exist_ok=True)
-    results = {"cpus": os.cpu_count(), "studies": []}
-    for name, (subjects, angles) in STUDIES.items():
-        study = folder / f"study-{subjects}x{len(angles)}"
-        if not study.exists():
-            write_study(study, subjects=subjects, angles=angles, trials=6, seed=11)
-        row = {"study": name, "recordings": subjects * len(angles), "mb": round(sum(f.stat().st_size for f in study.rglob("*.csv")) / 2**20),
-               "pandas_parse_s": round(pandas_parse_seconds(study), 2)}
-        serial_out = folder / f"out-{subjects}-serial"
-        shutil.rmtree(serial_out, ignore_errors=True)
-        row["serial"] = run(study, serial_out)
-        row["serial"]["ratio_to_pandas_parse"] = round(row["serial"]["wall_s"] / row["pandas_parse_s"], 1)
-        print(f"  {name}: serial {row['serial']['wall_s']} s, {row['serial']['peak_rss_mb']} MB", file=sys.stderr, flush=True)
-        if subjects == 17:
-            workers_out = folder / f"out-{subjects}-2w"
-            shutil.rmtree(workers_out, ignore_errors=True)
-            row["workers_2"] = run(study, workers_out, "--workers", 2)
-            row["workers_2"]["ratio_to_serial"] = round(row["workers_2"]["wall_s"] / row["serial"]["wall_s"], 2)
-            row["workers_2"]["tables_identical_to_serial"] = same_tables(serial_out, workers_out)
-            print(f"  {name}: 2 workers {row['workers_2']['wall_s']} s", file=sys.stderr, flush=True)
-            row["resume"] = run(study, serial_out, "--resume")
-            row["resume"]["units_computed"] = sum(kind["computed"] for kind in row["resume"]["cache"].values())
-            row["resume"]["tables_identical"] = same_tables(serial_out, workers_out)
-        results["studies"].append(row)
+    study = folder / f"study-{args.subjects}x{len(ANGLES)}"
+    if not study.exists():
+        write_study(study, subjects=args.subjects, angles=ANGLES, trials=TRIALS, seed=11)
+    results = {"cpus": os.cpu_count(), "recordings": args.subjects * len(ANGLES),
+               "mb": round(sum(f.stat().st_size for f in study.rglob("*.csv")) / 2**20),
+               "pandas_parse_s": [round(pandas_parse_seconds(study), 2) for _ in range(2)], "pairs": []}
+    serial_out, workers_out = folder / "out-serial", folder / "out-2w"
+    for repeat in range(args.repeats):
+        pair = {}
+        for mode in (("serial", "workers_2") if repeat % 2 == 0 else ("workers_2", "serial")):
+            extra = ("--workers", 2) if mode == "workers_2" else ()
+            pair[mode] = run(study, workers_out if extra else serial_out, *extra)
+            print(f"  {mode}: {pair[mode]['wall_s']} s (load {pair[mode]['load_before']}-{pair[mode]['load_after']})",
+                  file=sys.stderr, flush=True)
+        pair["ratio_workers_2_to_serial"] = round(pair["workers_2"]["wall_s"] / pair["serial"]["wall_s"], 2)
+        pair["tables_identical"] = same_tables(serial_out, workers_out)
+        results["pairs"].append(pair)
+    results["resume"] = run(study, serial_out, "--resume")
+    results["resume"]["tables_identical"] = same_tables(serial_out, workers_out)
     demo_out = folder / "demo"
     shutil.rmtree(demo_out, ignore_errors=True)
-    wall, peak_mb, code = _timed_subprocess([sys.executable, "-m", "synergysim", "demo", "--out", str(demo_out), "--quiet"])
-    results["demo"] = {"wall_s": round(wall, 2), "peak_rss_mb": round(peak_mb), "exit_code": code,
-                       "what": "synergysim demo: 3 subjects x 4 angles x 6 trials, the study written and run"}
+    results["demo"] = timed([sys.executable, "-m", "synergysim", "demo", "--out", demo_out, "--quiet"])
+    print(f"  demo: {results['demo']['wall_s']} s", file=sys.stderr, flush=True)
+    results["profiles"] = {"after": profiled(study, folder / "profile-after", SOURCE)}
+    if args.before is not None:
+        results["profiles"]["before"] = profiled(study, folder / "profile-before", args.before.resolve())
     import platform
     from datetime import datetime, timezone
 
-    results["date_utc"] = datetime.now(timezone.utc).isoformat(timespec="minutes")
-    results["python"] = platform.python_version()
-    results["load_average_1min_at_end"] = round(os.getloadavg()[0], 2)
-    small, paper = results["studies"]
-    results["memory_ratio_68_to_16"] = round(paper["serial"]["peak_rss_mb"] / small["serial"]["peak_rss_mb"], 2)
+    parse = min(results["pandas_parse_s"])
+    serial_walls = [pair["serial"]["wall_s"] for pair in results["pairs"]]
+    results.update(date_utc=datetime.now(timezone.utc).isoformat(timespec="minutes"), python=platform.python_version(),
+                   ratio_serial_to_pandas_parse=round(min(serial_walls) / parse, 1),
+                   ratios_workers_2_to_serial=[pair["ratio_workers_2_to_serial"] for pair in results["pairs"]])
     args.json.write_text(json.dumps(results, indent=2, default=str) + "\n")
 
-    print(f"machine: {results['cpus']} CPUs, load average {results['load_average_1min_at_end']} at the end; "
-          f"raw results: {args.json.name}\n")
-    print("| study | CSV (MB) | pandas parse (s) | serial wall (s) | / pandas parse | peak RSS (MB) |")
-    print("|---|---|---|---|---|---|")
-    for row in results["studies"]:
-        s = row["serial"]
-        print(f"| {row['study']} | {row['mb']} | {row['pandas_parse_s']} | {s['wall_s']} | {s['ratio_to_pandas_parse']}x | "
-              f"{s['peak_rss_mb']} |")
-    w, r = paper["workers_2"], paper["resume"]
-    print(f"\n- `--workers 2`, paper scale: {w['wall_s']} s = {w['ratio_to_serial']}x serial, peak RSS {w['peak_rss_mb']} MB "
-          f"(largest process), tables identical to serial: {w['tables_identical_to_serial']}")
-    print(f"- `--resume` of the finished run: {r['wall_s']} s, {r['units_computed']} units computed")
-    print(f"- peak memory 68 / 16 recordings: {results['memory_ratio_68_to_16']}x")
-    print(f"- demo: {results['demo']['wall_s']} s, peak RSS {results['demo']['peak_rss_mb']} MB")
-    print(f"- serial stage seconds, paper scale: {paper['serial']['stage_seconds']}")
+    print(f"machine: {results['cpus']} CPUs; raw results: {args.json.name}\n")
+    print(f"- study: {results['recordings']} recordings, {results['mb']} MB of CSV; pandas' parse "
+          f"{' / '.join(map(str, results['pandas_parse_s']))} s")
+    print("\n| pair | serial wall (s) | load | `--workers 2` wall (s) | load | ratio | CPU s serial / 2 workers | tables identical |")
+    print("|---|---|---|---|---|---|---|---|")
+    for index, pair in enumerate(results["pairs"], start=1):
+        s, w = pair["serial"], pair["workers_2"]
+        print(f"| {index} | {s['wall_s']} | {s['load_before']}-{s['load_after']} | {w['wall_s']} | "
+              f"{w['load_before']}-{w['load_after']} | {pair['ratio_workers_2_to_serial']}x | {s['cpu_s']} / {w['cpu_s']} | "
+              f"{pair['tables_identical']} |")
+    print(f"\n- serial / pandas' parse: {results['ratio_serial_to_pandas_parse']}x (fastest serial run)")
+    print(f"- `--resume` of the finished run: {results['resume']['wall_s']} s, {results['resume']['units_computed']} units computed")
+    print(f"- demo: {results['demo']['wall_s']} s (load {results['demo']['load_before']}-{results['demo']['load_after']})")
+    print("\n| profiled serial run | wall (s) | load | " + " | ".join(results["profiles"]["after"]["stage_seconds"])
+          + " | writing outputs (s) | of which study-figure PNGs | writing without them |")
+    print("|---|---|---|" + "---|" * len(results["profiles"]["after"]["stage_seconds"]) + "---|---|---|")
+    for name, p in results["profiles"].items():
+        shares = " | ".join(f"{100 * p['stage_shares'].get(stage, 0):.0f} %" for stage in results["profiles"]["after"]["stage_seconds"])
+        print(f"| {name} | {p['wall_s']} | {p['load_before']}-{p['load_after']} | {shares} | {p['writing_s']} | "
+              f"{p['study_figure_png_s']} | {p['writing_without_figure_png_s']} |")
     return 0
 
 

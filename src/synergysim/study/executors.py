@@ -87,6 +87,9 @@ class SerialExecutor:
         for unit_id, args in calls:
             yield unit_id, function(*args)
 
+    def prepare(self, function, *args):
+        pass  # what the units will need is built by the first that needs it, in this process
+
     def close(self, *, wait: bool = True):
         pass
 
@@ -103,6 +106,7 @@ class DaskExecutor:
 
         self._cluster = None
         self._closing = None  # the thread that disconnects (close)
+        self._prepared = []  # the futures of prepare (kept until the run ends, so they run)
         # a local cluster's workers see this process's folders: each caches and writes its units'
         # results; a running scheduler's may not, so the results come back to be written here
         self.writes_where_computed = scheduler is None
@@ -149,6 +153,19 @@ class DaskExecutor:
                 value = {"failure": {"stage": "worker", "reason": f"{type(error).__name__}: {error}"}}
             yield futures[future], value
 
+    def prepare(self, function, *args):
+        """Run ``function(*args)`` once on every worker, after the units already submitted and
+        before those to come if the worker is idle (e.g. build the model the next stage's units
+        need while this process computes the stage between). Its result is not used: a failure
+        is the units' to report (they call the same function)."""
+        try:
+            addresses = list(self.client.scheduler_info()["workers"])
+        except (OSError, TimeoutError):  # a scheduler that cannot be asked: the units build it
+            return
+        for address in addresses:
+            self._prepared.append(self.client.submit(function, *args, workers=[address], allow_other_workers=False,
+                                                     pure=False, priority=-1))
+
     def close(self, *, wait: bool = True):
         """Disconnect (and stop a local cluster). ``wait=False``: in a thread of its own, while
         this process writes the outputs (a cluster's shutdown is mostly waiting, 1-2 s);
@@ -162,6 +179,7 @@ class DaskExecutor:
                 self.description["workers"] = len(self.client.nthreads())
             except (OSError, TimeoutError):  # a scheduler gone: the count stays unknown
                 pass
+        self._prepared.clear()
         self._closing = threading.Thread(target=self._shut_down, name="synergysim-dask-close", daemon=True)
         self._closing.start()
         if wait:

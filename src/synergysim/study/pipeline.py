@@ -80,6 +80,10 @@ def run_pipeline(root, relative, hashes, config, *, executor, cache, progress, c
         listed = "; ".join(f"{f['file']}: {f['reason']}" for f in failures[:3])
         raise InputError(root, f"no usable recording ({len(failures)} file(s) failed: {listed})")
 
+    # each worker builds the generic model and its fast evaluator for the trial units while this
+    # process computes the activations (in this process the model unit builds it, below)
+    executor.prepare(_warm_model, config["model"])
+
     # 2. activations, study level
     activation_key = text_sha256("activations", stages.UNIT_VERSION,
                                  *sorted(key for rel, key, _ in units if rel in set(file_of.values())),
@@ -346,6 +350,14 @@ def _trial_results(activation_table, config, model_section, subject_models, cali
     results = run_units("trial", trial_units, stages.trial_unit, executor=executor, cache=cache, progress=progress,
                          counts=counts, group_of=_trial_group, group_function=_trials_of_group, keep=keep)
     return results, trial_units
+
+
+def _warm_model(model_options: dict) -> None:
+    """Build the model of a ``[model]`` section and its fast torque evaluator, as the trial units
+    will on this worker (both cached per thread, :func:`stages.knee_model`)."""
+    from synergysim.protocol import knee_torque_function
+
+    knee_torque_function(stages.knee_model(model_options))
 
 
 def _trial_group(unit_id: str) -> str:
