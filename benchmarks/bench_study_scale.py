@@ -11,7 +11,11 @@ Measured in one run of this script (one command):
    ratio of neighbouring runs is what can be compared, not the seconds. Their tables are compared
    exactly, and a ``--resume`` of the finished serial run must compute no unit;
 3. the demo (``synergysim demo``, its study written included);
-4. one serial run under cProfile of this source tree and, with ``--before SRC``, of another
+4. a ``--workers 2`` run with the CPU seconds of the client and each worker per stage, projected
+   to a machine with both cores free (:func:`cpu_accounting`): on this shared machine the kernel
+   shares the cores between sessions (autogroup), so a busy neighbour takes the second core's
+   share from the workers and no wall-time ratio under load says what two free cores give;
+5. one serial run under cProfile of this source tree and, with ``--before SRC``, of another
    (e.g. the ``src`` of main before a change), interleaved: each stage's share of the run, and the
    seconds spent writing outputs (the unit cache, the OpenSim files, the localisation figures'
    files, the tables, figure files and report; the PNG encoding of the study figures beside).
@@ -102,6 +106,88 @@ def run(study: Path, out: Path, *extra, source: Path = SOURCE) -> dict:
     return row
 
 
+def _cpu_seconds() -> float:
+    import resource
+
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    return usage.ru_utime + usage.ru_stime
+
+
+def serial_cpu_accounting(study: Path, out: Path) -> dict:
+    """A serial run in this process with its CPU seconds in each parallel stage (recording, trial)
+    and in all, to set beside :func:`cpu_accounting`'s."""
+    from synergysim.study import executors
+    from synergysim.study.runner import run_study
+
+    stages = []
+    plain_run = executors.SerialExecutor.run
+
+    def run(self, function, calls):
+        calls = list(calls)
+        before, start = _cpu_seconds(), time.perf_counter()
+        yield from plain_run(self, function, calls)
+        stages.append({"tasks": len(calls), "wall_s": round(time.perf_counter() - start, 2),
+                       "cpu_s": round(_cpu_seconds() - before, 2)})
+
+    executors.SerialExecutor.run = run
+    shutil.rmtree(out, ignore_errors=True)
+    load_before, start = os.getloadavg()[0], time.perf_counter()
+    try:
+        result = run_study(study, out=out, progress="none")
+    finally:
+        executors.SerialExecutor.run = plain_run
+    return {"wall_s": round(time.perf_counter() - start, 2), "load_before": round(load_before, 2),
+            "load_after": round(os.getloadavg()[0], 2), "stage_seconds": result.provenance["stage_seconds"],
+            "cpu_s": round(_cpu_seconds(), 2), "parallel_stages": stages}
+
+
+def cpu_accounting(study: Path, out: Path) -> dict:
+    """A ``--workers 2`` run in this process with the CPU seconds of the client and of each worker
+    in each parallel stage (``client.run`` asks the workers at the stage's start and end) and in
+    all: what a machine with both cores free would take, whatever the load of this one
+    (``projected_idle_s``: outside the parallel stages the larger of the client's CPU and half of
+    the client's and the workers' (their imports and model builds); per stage the larger of its
+    busiest worker's CPU and half of all the stage's CPU). A projection, not a measurement: it
+    leaves out waiting (disk, the scheduler's round trips)."""
+    from synergysim.study import executors
+    from synergysim.study.runner import run_study
+
+    stages, at_close = [], {}
+    plain_run, plain_close = executors.DaskExecutor.run, executors.DaskExecutor.close
+
+    def run(self, function, calls):
+        calls = list(calls)
+        workers_before, client_before, start = self.client.run(_cpu_seconds), _cpu_seconds(), time.perf_counter()
+        yield from plain_run(self, function, calls)
+        workers_after = self.client.run(_cpu_seconds)
+        stages.append({"tasks": len(calls), "wall_s": round(time.perf_counter() - start, 2),
+                       "client_cpu_s": round(_cpu_seconds() - client_before, 2),
+                       "workers_cpu_s": [round(workers_after[w] - workers_before[w], 2) for w in sorted(workers_after)]})
+
+    def close(self, *, wait=True):
+        if self._closing is None:
+            at_close["workers_cpu_s"] = [round(v, 2) for _, v in sorted(self.client.run(_cpu_seconds).items())]
+        return plain_close(self, wait=wait)
+
+    executors.DaskExecutor.run, executors.DaskExecutor.close = run, close
+    shutil.rmtree(out, ignore_errors=True)
+    load_before, start = os.getloadavg()[0], time.perf_counter()
+    try:
+        result = run_study(study, out=out, workers=2, progress="none")
+    finally:
+        executors.DaskExecutor.run, executors.DaskExecutor.close = plain_run, plain_close
+    client = _cpu_seconds()
+    client_outside = client - sum(stage["client_cpu_s"] for stage in stages)
+    workers_outside = sum(at_close.get("workers_cpu_s", [])) - sum(sum(stage["workers_cpu_s"]) for stage in stages)
+    projected = (max(client_outside, (client_outside + workers_outside) / 2)  # the workers' imports and model builds
+                 + sum(max(max(stage["workers_cpu_s"]), (sum(stage["workers_cpu_s"]) + stage["client_cpu_s"]) / 2)
+                       for stage in stages))
+    return {"wall_s": round(time.perf_counter() - start, 2), "load_before": round(load_before, 2),
+            "load_after": round(os.getloadavg()[0], 2), "stage_seconds": result.provenance["stage_seconds"],
+            "client_cpu_s": round(client, 2), "workers_cpu_s_at_close": at_close.get("workers_cpu_s"),
+            "parallel_stages": stages, "projected_idle_s": round(projected, 1)}
+
+
 def same_tables(out_a: Path, out_b: Path) -> bool:
     import pandas as pd
 
@@ -150,8 +236,13 @@ def main(argv=None) -> int:
     parser.add_argument("--before", type=Path, default=None, help="a src folder to profile as 'before'")
     parser.add_argument("--subjects", type=int, default=SUBJECTS, help="fewer for a quick check of the script")
     parser.add_argument("--json", type=Path, default=Path(__file__).with_name("bench_study_scale.json"))
+    parser.add_argument("--cpu-accounting", nargs=3, metavar=("MODE", "STUDY", "OUT"), help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     sys.path.insert(0, str(SOURCE))
+    if args.cpu_accounting:  # an instrumented run, in a process of its own (below)
+        mode, study, out = args.cpu_accounting
+        print(json.dumps((cpu_accounting if mode == "workers_2" else serial_cpu_accounting)(Path(study), Path(out))))
+        return 0
     from synergysim.simulation import write_study
 
     folder = args.data or Path(tempfile.mkdtemp(prefix="synergysim-scale-"))
@@ -179,6 +270,12 @@ def main(argv=None) -> int:
     shutil.rmtree(demo_out, ignore_errors=True)
     results["demo"] = timed([sys.executable, "-m", "synergysim", "demo", "--out", demo_out, "--quiet"])
     print(f"  demo: {results['demo']['wall_s']} s", file=sys.stderr, flush=True)
+    for mode in ("workers_2", "serial"):
+        accounting = subprocess.run([sys.executable, __file__, "--cpu-accounting", mode, study, folder / f"out-{mode}-cpu"],
+                                    capture_output=True, text=True, env=_environment(SOURCE), check=True)
+        results[f"cpu_accounting_{mode}"] = json.loads(accounting.stdout.splitlines()[-1])
+    results["projected_idle_ratio_workers_2_to_serial"] = round(
+        results["cpu_accounting_workers_2"]["projected_idle_s"] / results["cpu_accounting_serial"]["cpu_s"], 2)
     results["profiles"] = {"after": profiled(study, folder / "profile-after", SOURCE)}
     if args.before is not None:
         results["profiles"]["before"] = profiled(study, folder / "profile-before", args.before.resolve())
@@ -202,7 +299,18 @@ def main(argv=None) -> int:
         print(f"| {index} | {s['wall_s']} | {s['load_before']}-{s['load_after']} | {w['wall_s']} | "
               f"{w['load_before']}-{w['load_after']} | {pair['ratio_workers_2_to_serial']}x | {s['cpu_s']} / {w['cpu_s']} | "
               f"{pair['tables_identical']} |")
-    print(f"\n- serial / pandas' parse: {results['ratio_serial_to_pandas_parse']}x (fastest serial run)")
+    account = results["cpu_accounting_workers_2"]
+    print(f"\n- CPU accounting of a `--workers 2` run (load {account['load_before']}-{account['load_after']}, wall "
+          f"{account['wall_s']} s): client {account['client_cpu_s']} CPU s, workers {account['workers_cpu_s_at_close']}; "
+          f"parallel stages (tasks, wall, client CPU, workers' CPU): "
+          + "; ".join(f"{st['tasks']}, {st['wall_s']} s, {st['client_cpu_s']} s, {st['workers_cpu_s']}" for st in account["parallel_stages"])
+          + f"; projected on 2 free cores {account['projected_idle_s']} s = "
+          f"{results['projected_idle_ratio_workers_2_to_serial']}x the serial run's CPU seconds")
+    serial = results["cpu_accounting_serial"]
+    print(f"- the serial run beside it (load {serial['load_before']}-{serial['load_after']}, wall {serial['wall_s']} s): "
+          f"{serial['cpu_s']} CPU s; parallel stages (tasks, wall, CPU): "
+          + "; ".join(f"{st['tasks']}, {st['wall_s']} s, {st['cpu_s']} s" for st in serial["parallel_stages"]))
+    print(f"- serial / pandas' parse: {results['ratio_serial_to_pandas_parse']}x (fastest serial run)")
     print(f"- `--resume` of the finished run: {results['resume']['wall_s']} s, {results['resume']['units_computed']} units computed")
     print(f"- demo: {results['demo']['wall_s']} s (load {results['demo']['load_before']}-{results['demo']['load_after']})")
     print("\n| profiled serial run | wall (s) | load | " + " | ".join(results["profiles"]["after"]["stage_seconds"])
