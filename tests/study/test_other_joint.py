@@ -76,6 +76,25 @@ def test_a_declared_channel_the_model_cannot_place_is_refused(tmp_path, ankle_ru
     assert len(result.stderr.strip().splitlines()) == 1
 
 
+def test_a_recorded_channel_outside_the_task_is_a_recorded_warning(tmp_path, ankle_run):
+    """LG is recorded but the run declares MG and TA only: LG's activations stay in the tables, no
+    model muscle is driven by it, and the recordings table and the report say so."""
+    study, _, _ = ankle_run
+    config = tmp_path / "two.toml"
+    config.write_text('[model]\njoint = "ankle"\nchannels = ["MG", "TA"]\n'
+                      '[evolve]\ngenerations = 2\npopulation = 6\n[trials]\nn_trials = 2\n')
+    out = tmp_path / "out"
+    result = run_cli("run", study, "--out", out, "--config", config, "--quiet")
+    assert result.returncode == 0, result.stderr
+    recordings = pd.read_parquet(out / "recordings.parquet")
+    for text in recordings["warnings"]:
+        lines = [line for line in text.splitlines() if line.startswith("EMG channel LG ")]
+        assert len(lines) == 1 and '[model] channels = ["MG", "TA", "LG"]' in lines[0]
+    assert "LG" in set(pd.read_parquet(out / "activations.parquet")["muscle"])
+    assert set(pd.read_parquet(out / "evolved.parquet")["muscle"]) == {"MG", "TA"}
+    assert "EMG channel LG is not one of the ankle task" in (out / "report.html").read_text()
+
+
 def test_the_closed_loop_refuses_another_joint(tmp_path):
     config = tmp_path / "loop.toml"
     config.write_text('[model]\njoint = "ankle"\n[closed_loop]\nenabled = true\n')

@@ -259,9 +259,12 @@ def _input_error(error: InputError | OSError, path) -> InputError:
 
 def recording_config(config: dict) -> dict:
     """The sections of a run's configuration the recording unit depends on (``reading``,
-    ``trials``, ``activations`` and the report's ``dpi``)."""
+    ``trials``, ``activations``, the report's ``dpi`` and the task of ``[model]``: its channels
+    decide which recorded channels are warned about as unused)."""
+    model = config.get("model") or {}
     return {"reading": config["reading"], "trials": config["trials"], "activations": config["activations"],
-            "report": {"dpi": config["report"]["dpi"]}}
+            "report": {"dpi": config["report"]["dpi"]},
+            "model": {key: model.get(key) for key in ("joint", "task", "channels")}}
 
 
 def recording_unit(path: str, root: str, config: dict) -> dict:
@@ -311,7 +314,7 @@ def _recording_part(rid: str, recording, path: Path, root: Path, config: dict) -
     except InputError as error:
         return _failure("trials", error)
     png = _localisation_png(recording, localisation, dpi=int(config["report"]["dpi"]))  # a figure that fails is a bug
-    warnings = recording.warnings
+    warnings = recording.warnings + unused_channel_warnings(recording.muscles, config.get("model"))
     row = {
         "recording": rid,
         "file": path.relative_to(root).as_posix(),
@@ -356,6 +359,21 @@ def study_task(model_section: dict | None):
                          channels=section.get("channels") or None)
     except InputError as error:
         raise InputError(f"[model] {error.source}", error.reason) from None
+
+
+def unused_channel_warnings(recorded, model_section: dict | None) -> list[str]:
+    """One warning per recorded EMG channel that is not one of the task's channels (``[model]
+    channels``, the joint's default set when unset): its activations are in the activation,
+    correlation and synergy tables, but no model muscle is driven by it in the torques and the
+    searches, so the recordings table and the report say so (nothing accepted and then ignored)."""
+    task = study_task(model_section)
+    unused = [channel for channel in recorded if channel not in task.channels]
+    if not unused:
+        return []
+    declared = ", ".join(f'"{c}"' for c in dict.fromkeys([*task.channels, *unused]))
+    return [f"EMG channel {channel} is not one of the {task.joint} task's channels ({', '.join(task.channels)}): "
+            f"it is in the activation tables but drives no model muscle in the torques and searches; "
+            f"to use it, declare [model] channels = [{declared}]" for channel in unused]
 
 
 def _activation_options(section: dict, model_section: dict | None = None) -> dict:
