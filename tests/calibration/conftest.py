@@ -8,8 +8,9 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-#: Paper-sized per subject (4 angles x 6 trials), with short contractions and rests so it is quick.
-STUDY = dict(subjects=2, angles=(0, 30, 60, 90), trials=6, seed=11, rest_s=2.0, trial_s=1.5, with_torque=True)
+#: An ordinary lab design per subject (issue 18: 4 angles x 5 trials), with short contractions and
+#: rests so it is quick.
+STUDY = dict(subjects=2, angles=(0, 30, 60, 90), trials=5, seed=11, rest_s=2.0, trial_s=1.5, with_torque=True)
 
 
 @pytest.fixture(scope="session")
@@ -22,14 +23,12 @@ def torque_study(tmp_path_factory) -> tuple[Path, dict]:
     return folder, truth
 
 
-@pytest.fixture(scope="session")
-def study_tables(torque_study) -> dict[str, pd.DataFrame]:
-    """The study's trials table (with the measured columns) and activation table, computed by the
-    run's own units (read, localise, measure, activations by the paper's method)."""
+def tables_of(folder: Path) -> dict[str, pd.DataFrame]:
+    """A study folder's trials table (with the measured columns) and activation table, computed by
+    the run's own units (read, localise, measure, activations by the paper's method)."""
     from synergysim.study import stages
     from synergysim.study.config import as_config
 
-    folder, _ = torque_study
     config = as_config(None)
     recording_config = {**stages.recording_config(config), "report": {"dpi": 40}}
     trials, activities = {}, []
@@ -44,7 +43,19 @@ def study_tables(torque_study) -> dict[str, pd.DataFrame]:
 
 
 @pytest.fixture(scope="session")
+def study_tables(torque_study) -> dict[str, pd.DataFrame]:
+    """The tables of :func:`torque_study` (:func:`tables_of`)."""
+    return tables_of(torque_study[0])
+
+
+@pytest.fixture(scope="session")
 def knee():
     from synergysim.model import build_knee_model
 
     return build_knee_model()
+
+
+@pytest.fixture(scope="session")
+def tables_for():
+    """:func:`tables_of`, for tests that write studies of their own."""
+    return tables_of

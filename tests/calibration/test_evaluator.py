@@ -7,7 +7,9 @@ import pytest
 
 from synergysim.calibration.evaluator import LegEvaluator
 from synergysim.calibration.fit import active_torques
-from synergysim.calibration.parameters import BOUNDS, activation_from_emg, muscle_groups, parameter_set
+from synergysim.calibration.parameters import (
+    BOUNDS, activation_from_emg, muscle_groups, parameter_set, reference_channel,
+)
 from synergysim.errors import InputError
 from synergysim.model import load_model, muscle_parameters, scaled_knee_model
 from synergysim.protocol import isometric_knee_torque
@@ -83,7 +85,12 @@ def test_groups_and_parameters_of_the_built_model(knee):
     assert not {"tib_ant_r", "sar_r", "grac_r", "tfl_r"} & {m for members in groups.values() for m in members}
     names = [p.name for p in parameter_set(knee)]
     assert names[:3] == ["strength:quadriceps", "strength:hamstrings", "strength:triceps_surae"]
-    assert "emg_gain:TA" not in names and names[-1] == "shape_factor" and len(names) == 16
+    # relative gains (the default): each group's reference channel (RF, ST, MG) keeps gain 1
+    assert [n for n in names if n.startswith("emg_gain:")] == ["emg_gain:VL", "emg_gain:VM", "emg_gain:BF"]
+    assert "emg_gain:TA" not in names and names[-1] == "shape_factor" and len(names) == 13
+    absolute = [p.name for p in parameter_set(knee, gains="absolute")]
+    assert len(absolute) == 16 and {"emg_gain:RF", "emg_gain:ST", "emg_gain:MG"} <= set(absolute)
+    assert reference_channel("quadriceps", ("VL", "VM")) == "VL"  # RF not recorded: the first recorded
     for p in parameter_set(knee, strength="muscles"):
         assert (p.low, p.high) == BOUNDS[p.kind][:2]
     assert len([p for p in parameter_set(knee, strength="muscles", fit_lengths=False, fit_emg=False)]) == 10

@@ -13,7 +13,47 @@ fit minimises, with scipy's bounded trust-region least squares (``least_squares`
 measured torque plus the regularising term towards the generic model, on the fast evaluator
 (:class:`~synergysim.calibration.evaluator.LegEvaluator`); the fitted leg is then built in
 OpenSim (:func:`synergysim.model.scaled_knee_model`) and every trial's torque recomputed there
-(:func:`synergysim.protocol.isometric_knee_torque`): the fit reported is OpenSim's.
+(:func:`synergysim.protocol.isometric_knee_torque`): the fit reported is OpenSim's. Every
+model-vs-measured comparison (the fit, the cross-validation, the uncalibrated model beside them)
+is of like with like: the model's **active** torque (at the trial's activations minus at rest in
+the same posture) against the measured plateau minus rest.
+
+**Which parameters** (``parameters="auto"``, the default; :func:`choose_parameters`): from what
+the trials can support.
+
+- Groups: a muscle group is calibrated only when the trials load it: its torque in the generic
+  model (its channels' activations alone, minus rest) reaches :data:`GROUP_LOAD_FRACTION` of the
+  subject's peak measured torque in some trial; the others keep the generic model's values (in
+  knee-extension trials the hamstrings' and triceps surae's co-activation gives a few N·m, which
+  says nothing of their strength). ``groups=`` (``[calibration] groups``) names them instead.
+- The set: the richest of :data:`PARAMETER_SETS` (strength + fibre and tendon slack lengths +
+  relative EMG gains + shape factor; without the shape factor; without the gains; strength with
+  gains; strength only) whose parameters have at least :data:`TRIALS_PER_PARAMETER` usable trials
+  each, lengths only with trials at :data:`MIN_ANGLES_FOR_LENGTHS` distinct angles or more;
+  ``fit_lengths=False`` / ``fit_emg=False`` leave those out. ``parameters=`` (``[calibration]
+  parameters``) names a set instead. The result says which set was fitted and why
+  (:attr:`Calibration.parameter_set`, :attr:`Calibration.parameter_set_reason`).
+- Regularisation: the term towards the generic model (:data:`~synergysim.calibration.parameters.PRIOR_WIDTH`).
+
+**Weighting and intervals** (:func:`parameter_intervals`). The first fit weights the torque
+residuals by :data:`TORQUE_UNIT_FRACTION` of the peak; the scatter of its residuals gives the
+trials' torque noise ``s² = SSR / (n - p)`` (n trials, p parameters), and the fit is repeated with
+the residuals weighted by ``s``, so that the regularising term counts as much as it should against
+data of that scatter. The 95 % interval of each parameter is then from the fit's curvature: the
+covariance ``C = (JᵀJ / s² + W⁻²)⁻¹`` with J the Jacobian of the torques over the parameters at
+the optimum (central differences on the fast evaluator) and W the regularising widths (a Laplace,
+or Gauss-Newton, approximation of the regularised least-squares fit), and ``value ± t(0.975, n -
+p) √C_ii``, clipped to the bounds. A parameter is **identified** when its interval's half-width is
+at most :data:`IDENTIFIED_HALF_WIDTH` of its value (of its bound width for the shape factor,
+whose value may be 0), it is not on a bound, and it is not **confounded**: its correlation with
+another fitted parameter (from ``C``) is beyond :data:`CONFOUNDED_R` in magnitude, as optimal
+fibre and tendon slack length, or a strength and one EMG gain, can be; or it is a strength whose
+multiple correlation with its group's EMG gains together is beyond it (a strength trades off with
+all the gains of its channels at once, which no single pair shows). Each such set is reported
+(:attr:`Calibration.confounded`) with the combination of its parameters that the torques do fix
+(the least uncertain direction of their covariance in log terms, as a product of powers:
+``x1 · x2^c2 · ...``) and its interval. Without residual degrees of freedom (n ≤ p, e.g. the three normative values) there
+is no interval and nothing is called identified.
 """
 
 from __future__ import annotations
@@ -29,9 +69,9 @@ import pandas as pd
 
 from synergysim.calibration.evaluator import LegEvaluator
 from synergysim.calibration.parameters import (
-    AT_BOUND_FRACTION, PRIOR_WIDTH, Parameter, activation_from_emg, parameter_set,
+    AT_BOUND_FRACTION, PRIOR_WIDTH, STRENGTH_RELATIVE_TO, Parameter, activation_from_emg, parameter_set,
 )
-from synergysim.errors import InputError
+from synergysim.errors import InputError, check_option
 from synergysim.recording import CANONICAL_MUSCLES
 
 #: Torque residuals are in units of this fraction of the subject's peak measured torque (about the
@@ -46,10 +86,32 @@ MIN_ANGLES_FOR_LENGTHS = 3
 DISTINCT_ANGLE_DEG = 5.0
 #: Trial flags that keep a trial out of the calibration, and recording flags that refuse it.
 EXCLUDING_FLAGS = ("saturated", "flat")
-#: A parameter counts as identified by the torques when its standard deviation at the optimum
-#: (:func:`_standard_deviations`) is below this fraction of its regularising width; otherwise the
-#: regularising term, not the data, mostly holds it near its generic value.
-IDENTIFIED_FRACTION = 0.5
+#: A parameter is identified when its 95 % interval's half-width is at most this fraction of its
+#: value (issue 18's bar), it is off its bounds and not confounded.
+IDENTIFIED_HALF_WIDTH = 0.10
+#: Two fitted parameters whose correlation (from the fit's covariance) is beyond this in magnitude,
+#: or a strength and its group's EMG gains (multiple correlation), trade off: the torques fix a
+#: combination of them, not each.
+CONFOUNDED_R = 0.9
+#: The interval's level.
+CI_LEVEL = 0.95
+#: ``parameters="auto"``: the richest set with at least this many usable trials per parameter
+#: (synergysim's choice: with fewer, the leave-one-angle-out folds of a 4-angle design have 75 % of
+#: them, and the interval of each parameter rests on few residual degrees of freedom).
+TRIALS_PER_PARAMETER = 3
+#: A group is calibrated by ``parameters="auto"`` when its generic torque reaches this fraction of
+#: the subject's peak measured torque in some trial (synergysim's choice, see the module's text).
+GROUP_LOAD_FRACTION = 0.10
+#: The parameter sets, richest first: name -> (fibre and tendon slack lengths, EMG gains, shape factor).
+PARAMETER_SETS: dict[str, tuple[bool, bool, bool]] = {
+    "strength+lengths+gains+shape": (True, True, True),
+    "strength+lengths+gains": (True, True, False),
+    "strength+lengths": (True, False, False),
+    "strength+gains+shape": (False, True, True),
+    "strength+gains": (False, True, False),
+    "strength": (False, False, False),
+}
+PARAMETER_CHOICES = ("auto", *PARAMETER_SETS)
 REFUSING_FLAGS = ("unscaled", "flexion-positive")
 
 
@@ -60,7 +122,9 @@ class CalibrationTrials:
     ``emg`` (n, 7) normalised EMG in CANONICAL_MUSCLES order (0 for a channel not recorded);
     ``activations`` (n, 7) the study's activations (clipped), which drive the generic model;
     ``angle_deg`` the knee angle of each trial (measured when the recording has an angle channel,
-    else the condition's); ``torque_nm`` measured torque (plateau - rest, extension positive).
+    else the condition's); ``torque_nm`` measured torque (plateau - rest, extension positive);
+    ``torque_sd_nm`` (optional) each torque's known uncertainty (standard deviation, N·m), e.g. of a
+    normative value: the residuals are weighted by it instead of by the scatter of the fit.
     """
 
     subject: str
@@ -73,6 +137,7 @@ class CalibrationTrials:
     torque_nm: np.ndarray
     channels: tuple[str, ...] = CANONICAL_MUSCLES
     notes: list[str] = field(default_factory=list)
+    torque_sd_nm: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.trial)
@@ -83,7 +148,8 @@ class CalibrationTrials:
             subject=self.subject, recording=[r for r, keep in zip(self.recording, mask) if keep] if mask.dtype == bool
             else [self.recording[i] for i in mask], trial=self.trial[mask], condition_angle_deg=self.condition_angle_deg[mask],
             angle_deg=self.angle_deg[mask], emg=self.emg[mask], activations=self.activations[mask],
-            torque_nm=self.torque_nm[mask], channels=self.channels, notes=list(self.notes))
+            torque_nm=self.torque_nm[mask], channels=self.channels, notes=list(self.notes),
+            torque_sd_nm=None if self.torque_sd_nm is None else self.torque_sd_nm[mask])
 
     @property
     def peak_nm(self) -> float:
@@ -189,8 +255,14 @@ class Calibration:
     """A subject's fitted leg.
 
     ``parameters`` one row per fitted parameter (``name``, ``kind``, ``targets``, ``value``,
-    ``generic``, ``low``, ``high``, ``at_bound`` ("low", "high" or ""), ``sd`` (approximate standard
-    deviation), ``identified`` (whether the torques, not the regularising term, set it), ``source``);
+    ``generic``, ``low``, ``high``, ``at_bound`` ("low", "high" or ""), ``bound_hit``, ``sd``
+    (standard deviation from the fit's curvature), ``ci95_low``, ``ci95_high`` (its 95 % interval),
+    ``identified`` (see the module's text), ``confounded_with`` (the parameters it trades off
+    with, comma-separated), ``relative_to`` (what a strength is relative to), ``source``);
+    ``parameter_set`` the set fitted and ``parameter_set_reason`` why (the trials, the groups
+    kept generic); ``confounded`` the sets that trade off (``parameters``, ``r`` their correlation,
+    or a strength's multiple correlation with its gains, ``combination`` {exponents, value, ci95},
+    ``text``); ``covariance`` the parameters' covariance;
     ``muscle_scales`` model muscle -> {max_isometric_force, optimal_fiber_length,
     tendon_slack_length} factors; ``gains`` (7,) EMG gains; ``shape_factor`` A; ``fit`` R², RMSE
     (N·m and % of peak), bias, on OpenSim's torques when checked (``opensim_checked``);
@@ -210,6 +282,10 @@ class Calibration:
     model: object = None
     osim_path: Path | None = None
     x: np.ndarray | None = None
+    parameter_set: str = ""
+    parameter_set_reason: str = ""
+    confounded: list[dict] = field(default_factory=list)
+    covariance: np.ndarray | None = None
 
     def activations(self, emg) -> np.ndarray:
         """Calibrated activations (..., 7) of normalised EMG (..., 7)."""
@@ -218,10 +294,28 @@ class Calibration:
     def parameter_values(self) -> dict[str, float]:
         return {row["name"]: row["value"] for row in self.parameters}
 
+    def parameter_summary(self) -> dict[str, dict]:
+        """Name -> ``{"value", "ci95": [lo, hi], "identified", "bound_hit"}`` (and ``confounded_with``,
+        ``relative_to`` when they say something): what ``calibrate --json`` gives per parameter."""
+        return {row["name"]: parameter_entry(row) for row in self.parameters}
+
     @property
     def bounds_hit(self) -> list[str]:
         return [f"{row['name']} at its {row['at_bound']} bound ({row['value']:.4g})" for row in self.parameters
                 if row["at_bound"]]
+
+
+def parameter_entry(row: dict) -> dict:
+    """One parameter row as ``calibrate --json`` gives it: ``{"value", "ci95": [lo, hi],
+    "identified", "bound_hit"}``, with ``confounded_with`` (a list) and ``relative_to`` when set
+    (None for an interval that could not be had)."""
+    entry = {"value": float(row["value"]), "ci95": [_finite_or_none(row["ci95_low"]), _finite_or_none(row["ci95_high"])],
+             "identified": bool(row["identified"]), "bound_hit": bool(row["bound_hit"])}
+    if row.get("confounded_with"):
+        entry["confounded_with"] = str(row["confounded_with"]).split(",")
+    if row.get("relative_to"):
+        entry["relative_to"] = row["relative_to"]
+    return entry
 
 
 def fit_metrics(measured, predicted, *, peak_nm: float | None = None) -> dict:
@@ -250,7 +344,8 @@ class _Problem:
         self.data = data
         self.params = params
         self.rows = evaluator.index(data.angle_deg)
-        self.unit = max(TORQUE_UNIT_FRACTION * data.peak_nm, 1e-3)
+        self.unit = max(TORQUE_UNIT_FRACTION * data.peak_nm, 1e-3) if data.torque_sd_nm is None \
+            else np.asarray(data.torque_sd_nm, dtype=float)
         self.columns = {m: i for i, m in enumerate(evaluator.muscles)}
         self.fixed_gains = np.ones(len(CANONICAL_MUSCLES)) if fixed_gains is None else np.asarray(fixed_gains, float)
         self.fixed_shape = float(fixed_shape)
@@ -296,25 +391,140 @@ class _Problem:
         return np.concatenate([torque, prior])
 
 
-def check_identifiable(data: CalibrationTrials, params: list[Parameter], *, fit_lengths: bool) -> None:
-    """InputError naming the subject and what is missing when its trials cannot identify the parameters."""
+@dataclass
+class ParameterChoice:
+    """The parameters a calibration fits: the set's ``name`` (a key of :data:`PARAMETER_SETS`), the
+    :class:`~synergysim.calibration.parameters.Parameter` list, the ``groups`` calibrated, the
+    groups kept generic and why (``kept``), and the ``reason`` in words."""
+
+    name: str
+    params: list[Parameter]
+    groups: tuple[str, ...]
+    kept: dict[str, str]
+    reason: str
+
+
+def group_loads(evaluator: LegEvaluator, data: CalibrationTrials, model) -> dict[str, float]:
+    """Group -> the largest magnitude (N·m) over the trials of its active torque in the generic
+    model, its channels' activations alone (the others at rest)."""
+    from synergysim.calibration.parameters import MUSCLE_GROUPS, muscle_groups
+
+    rows = evaluator.index(data.angle_deg)
+    generic = evaluator.parameters()
+    loads = {}
+    for group in muscle_groups(model):
+        mask = np.array([c in MUSCLE_GROUPS[group] for c in CANONICAL_MUSCLES], dtype=float)
+        torque = evaluator.active_torque(rows, data.activations * mask, generic)
+        loads[group] = float(np.max(np.abs(torque))) if len(torque) else 0.0
+    return loads
+
+
+def choose_parameters(model, data: CalibrationTrials, *, parameters: str = "auto", strength: str = "groups",
+                      lengths: str = "groups", fit_lengths: bool = True, fit_emg: bool = True, gains: str = "relative",
+                      groups=None, evaluator: LegEvaluator | None = None, richest: str | None = None) -> ParameterChoice:
+    """The parameter set of one subject's calibration (see the module's text): ``parameters``
+    "auto" or a key of :data:`PARAMETER_SETS`; ``richest`` caps "auto" (the cross-validation folds
+    fit no richer a set than the whole subject's). InputError naming the subject, the options and
+    the ``[calibration]`` keys when the trials cannot support what is asked."""
+    from synergysim.calibration.parameters import MUSCLE_GROUPS, muscle_groups
+
+    check_option("parameters", parameters, PARAMETER_CHOICES)
     usable = len(data)
     if usable < MIN_TRIALS:
         raise InputError(data.subject, f"{usable} usable trial(s) with a measured torque; the calibration needs at least "
                                        f"{MIN_TRIALS}" + (f" ({'; '.join(data.notes[:3])})" if data.notes else ""))
     angles = data.distinct_angles()
-    if fit_lengths and len(angles) < MIN_ANGLES_FOR_LENGTHS:
-        raise InputError(data.subject, f"trials at {len(angles)} knee angle(s) ({', '.join(f'{a:g}' for a in angles)} deg); "
-                                       f"fitting the fibre and tendon slack lengths needs at least {MIN_ANGLES_FOR_LENGTHS} "
-                                       "angles (or fit_lengths=False: strength and EMG only)")
+    angle_text = f"{len(angles)} knee angle(s) ({', '.join(f'{a:g}' for a in angles)} deg)"
+    available = muscle_groups(model)
+    kept: dict[str, str] = {}
+    if groups is not None:
+        for name in groups:
+            check_option("groups", name, tuple(MUSCLE_GROUPS))
+        chosen = tuple(g for g in available if g in groups)
+        if not chosen:
+            raise InputError("[calibration] groups", f"none of {', '.join(groups)} is among the model's groups "
+                                                     f"({', '.join(available) or 'none'})")
+    else:
+        evaluator = evaluator or LegEvaluator(model, data.angle_deg)
+        loads = group_loads(evaluator, data, model)
+        floor = GROUP_LOAD_FRACTION * data.peak_nm
+        chosen = tuple(g for g in available if loads.get(g, 0.0) >= floor)
+        if not chosen and loads:
+            chosen = (max(loads, key=loads.get),)
+        for group in available:
+            if group not in chosen:
+                kept[group] = (f"its torque in these trials is at most {loads[group]:.1f} N·m, under "
+                               f"{GROUP_LOAD_FRACTION:.0%} of the {data.peak_nm:.0f} N·m peak")
+
+    def build(name):
+        with_lengths, with_gains, with_shape = PARAMETER_SETS[name]
+        return parameter_set(model, strength=strength, lengths=lengths, fit_lengths=with_lengths, fit_emg=with_gains,
+                             fit_shape=with_shape, gains=gains, channels=data.channels, groups=chosen)
+
+    kept_text = "".join(f"; {g} kept generic ({why}: calibrate it with trials that load it, or name it in "
+                        f"[calibration] groups)" for g, why in kept.items())
+    if parameters != "auto":
+        with_lengths, with_gains, _ = PARAMETER_SETS[parameters]
+        if (with_lengths and not fit_lengths) or (with_gains and not fit_emg):
+            what, key = ("lengths", "fit_lengths") if with_lengths and not fit_lengths else ("EMG gains", "fit_emg")
+            raise InputError("[calibration] parameters", f"{parameters!r} fits {what}, which {key} = false leaves out")
+        if with_lengths and len(angles) < MIN_ANGLES_FOR_LENGTHS:
+            raise InputError(data.subject, f"trials at {angle_text}; fitting the fibre and tendon slack lengths "
+                                           f"([calibration] parameters = {parameters!r}) needs at least "
+                                           f"{MIN_ANGLES_FOR_LENGTHS} angles: record more angles, or set [calibration] "
+                                           "parameters = \"auto\" (the default), \"strength+gains\" or \"strength\"")
+        params = build(parameters)
+        if usable < len(params):
+            raise InputError(data.subject, f"{usable} usable trials for {len(params)} parameters ([calibration] "
+                                           f"parameters = {parameters!r}); record more trials, or set [calibration] "
+                                           "parameters = \"auto\" (the default: the set the trials support) or a "
+                                           "smaller set (\"strength+lengths\", \"strength\")")
+        return ParameterChoice(parameters, params, chosen, kept,
+                               f"{parameters} (asked for: [calibration] parameters): {len(params)} parameters on "
+                               f"{usable} trials at {len(angles)} angle(s){kept_text}")
+    names = list(PARAMETER_SETS)
+    if richest is not None:
+        names = names[names.index(richest):]
+    refused = []
+    for name in names:
+        with_lengths, with_gains, _ = PARAMETER_SETS[name]
+        if (with_lengths and not fit_lengths) or (with_gains and not fit_emg):
+            continue
+        if with_lengths and len(angles) < MIN_ANGLES_FOR_LENGTHS:
+            text = f"the lengths need trials at {MIN_ANGLES_FOR_LENGTHS} angles or more"
+            if text not in refused:
+                refused.append(text)
+            continue
+        params = build(name)
+        if usable >= TRIALS_PER_PARAMETER * len(params) or name == "strength":
+            if usable < len(params):
+                raise InputError(data.subject, f"{usable} usable trials for {len(params)} strength scales; record more "
+                                               "trials, or name fewer groups ([calibration] groups)")
+            why = "; ".join(refused)
+            return ParameterChoice(name, params, chosen, kept,
+                                   f"{name}: {len(params)} parameters, chosen automatically ([calibration] parameters "
+                                   f"= \"auto\") for {usable} usable trials at {len(angles)} angle(s), at least "
+                                   f"{TRIALS_PER_PARAMETER} per parameter" + (f"; not richer: {why}" if why else "")
+                                   + kept_text)
+        refused.append(f"{name} ({len(params)} parameters) needs {TRIALS_PER_PARAMETER * len(params)} trials")
+    raise AssertionError("the ladder ends with 'strength', which is always chosen")
+
+
+def check_identifiable(data: CalibrationTrials, params: list[Parameter], *, fit_lengths: bool = True) -> None:
+    """InputError naming the subject when its trials are too few for the parameters."""
+    usable = len(data)
+    if usable < MIN_TRIALS:
+        raise InputError(data.subject, f"{usable} usable trial(s) with a measured torque; the calibration needs at least "
+                                       f"{MIN_TRIALS}")
     if usable < len(params):
-        raise InputError(data.subject, f"{usable} usable trials for {len(params)} parameters; record more trials, or fit "
-                                       "fewer parameters (strength='groups', lengths='groups', fit_emg=False)")
+        raise InputError(data.subject, f"{usable} usable trials for {len(params)} parameters; record more trials, or set "
+                                       "[calibration] parameters = \"auto\"")
 
 
-def calibrate(model, data: CalibrationTrials, *, strength: str = "groups", lengths: str = "groups",
-              fit_lengths: bool = True, fit_emg: bool = True, groups=None, opensim_check: bool = True,
-              osim_path=None, evaluator: LegEvaluator | None = None, start=None, max_nfev: int = 400) -> Calibration:
+def calibrate(model, data: CalibrationTrials, *, parameters: str = "auto", strength: str = "groups",
+              lengths: str = "groups", fit_lengths: bool = True, fit_emg: bool = True, gains: str = "relative",
+              groups=None, opensim_check: bool = True, osim_path=None, evaluator: LegEvaluator | None = None,
+              start=None, max_nfev: int = 400, richest: str | None = None) -> Calibration:
     """Fit one subject's leg to its measured torques (see the module's text).
 
     Parameters
@@ -323,12 +533,18 @@ def calibrate(model, data: CalibrationTrials, *, strength: str = "groups", lengt
         The generic model (Thelen2003 knee muscles).
     data : CalibrationTrials
         The subject's trials (:func:`calibration_trials`).
+    parameters : str, default="auto"
+        "auto" (the set the trials support, :func:`choose_parameters`) or a key of
+        :data:`PARAMETER_SETS` (``[calibration] parameters``).
     strength, lengths : {"groups", "muscles"}, default="groups"
         One strength / length scale per muscle group or per muscle.
     fit_lengths, fit_emg : bool, default=True
-        Fit the optimal fibre and tendon slack lengths; the EMG gains and shape factor.
+        Allow the optimal fibre and tendon slack lengths; the EMG gains and shape factor.
+    gains : {"relative", "absolute"}, default="relative"
+        EMG gains relative to each group's reference channel, or one per channel
+        (:mod:`synergysim.calibration.parameters`).
     groups : sequence of str, optional
-        Calibrate only these muscle groups (default: all the model has).
+        Calibrate these muscle groups (default: those the trials load).
     opensim_check : bool, default=True
         Build the calibrated leg in OpenSim and report the fit on OpenSim's torques.
     osim_path : path, optional
@@ -338,7 +554,9 @@ def calibrate(model, data: CalibrationTrials, *, strength: str = "groups", lengt
     start : dict, optional
         Parameter name -> starting value (default: the generic model).
     max_nfev : int, default=400
-        Most residual evaluations of the optimiser.
+        Most residual evaluations of the optimiser (per fit; there are two).
+    richest : str, optional
+        With ``parameters="auto"``, the richest set allowed.
 
     Returns
     -------
@@ -347,10 +565,11 @@ def calibrate(model, data: CalibrationTrials, *, strength: str = "groups", lengt
     from scipy.optimize import least_squares
 
     started = time.perf_counter()
-    params = parameter_set(model, strength=strength, lengths=lengths, fit_lengths=fit_lengths, fit_emg=fit_emg,
-                           channels=data.channels, groups=groups)
-    check_identifiable(data, params, fit_lengths=fit_lengths)
     evaluator = evaluator or LegEvaluator(model, data.angle_deg)
+    choice = choose_parameters(model, data, parameters=parameters, strength=strength, lengths=lengths,
+                               fit_lengths=fit_lengths, fit_emg=fit_emg, gains=gains, groups=groups,
+                               evaluator=evaluator, richest=richest)
+    params = choice.params
     problem = _Problem(evaluator, data, params)
     x0 = problem.generic.copy()
     if start:
@@ -362,22 +581,54 @@ def calibrate(model, data: CalibrationTrials, *, strength: str = "groups", lengt
         for i, p in enumerate(params):
             if p.kind == "strength":
                 x0[i] = ratio
-    result = least_squares(problem.residuals, x0, bounds=(problem.low, problem.high), method="trf",
-                           x_scale=problem.high - problem.low, diff_step=1e-4, max_nfev=max_nfev)
+
+    def solve(start_x):
+        return least_squares(problem.residuals, start_x, bounds=(problem.low, problem.high), method="trf",
+                             x_scale=problem.high - problem.low, diff_step=1e-4, max_nfev=max_nfev)
+
+    result = solve(x0)
+    nfev = int(result.nfev)
+    n, k = len(data), len(params)
+    noise_sd = float("nan")
+    if data.torque_sd_nm is not None:  # known uncertainties: no scatter to estimate
+        noise_sd = np.asarray(data.torque_sd_nm, dtype=float)
+    elif n > k:  # weight the torques by their own scatter and fit again (see the module's text)
+        residual = problem.predict(result.x) - data.torque_nm
+        noise_sd = math.sqrt(float(np.sum(residual ** 2)) / (n - k))
+        floor = 1e-3 * TORQUE_UNIT_FRACTION * data.peak_nm
+        if noise_sd > floor and abs(math.log(noise_sd / problem.unit)) > math.log(1.05):
+            problem.unit = noise_sd
+            result = solve(result.x)
+            nfev += int(result.nfev)
+            residual = problem.predict(result.x) - data.torque_nm
+            noise_sd = math.sqrt(float(np.sum(residual ** 2)) / (n - k))
     x = result.x
-    scales, gains, shape = problem.unpack(x)
-    sd = _standard_deviations(result.jac)
+    scales, gains_fitted, shape = problem.unpack(x)
+    known = data.torque_sd_nm is not None
+    intervals = parameter_intervals(problem, x, noise_sd=noise_sd, dof=None if known else n - k)
     rows = []
     notes = list(data.notes)
-    for value, p, spread, width in zip(x, params, sd, problem.width):
+    for i, (value, p) in enumerate(zip(x, params)):
         tolerance = AT_BOUND_FRACTION * (p.high - p.low)
         at = "low" if value <= p.low + tolerance else "high" if value >= p.high - tolerance else ""
+        partners = [intervals["names"][j] for j in intervals["confounded_with"][i]]
+        half = intervals["half_width"][i]
+        scale = (p.high - p.low) if p.kind == "shape_factor" else abs(float(value))
+        narrow = bool(np.isfinite(half) and half <= IDENTIFIED_HALF_WIDTH * scale)
         rows.append({"name": p.name, "kind": p.kind, "targets": ",".join(p.targets), "value": float(value),
-                     "generic": p.generic, "low": p.low, "high": p.high, "at_bound": at, "sd": float(spread),
-                     "identified": bool(spread < IDENTIFIED_FRACTION * width), "source": p.source})
+                     "generic": p.generic, "low": p.low, "high": p.high, "at_bound": at, "bound_hit": bool(at),
+                     "sd": float(intervals["sd"][i]), "ci95_low": float(intervals["ci95"][i][0]),
+                     "ci95_high": float(intervals["ci95"][i][1]),
+                     "identified": bool(narrow and not at and not partners), "confounded_with": ",".join(partners),
+                     "relative_to": STRENGTH_RELATIVE_TO if p.kind == "strength" else "", "source": p.source})
         if at:
             meaning = " (the linear EMG-to-activation limit)" if p.kind == "shape_factor" and at == "high" else ""
             notes.append(f"{p.name} ended on its {at} bound {p.low if at == 'low' else p.high:g}{meaning}")
+    for pair in intervals["pairs"]:
+        notes.append(pair["text"])
+    if not np.all(np.isfinite(noise_sd)):
+        notes.append(f"{n} trial(s) for {k} parameter(s): no residual degrees of freedom, no interval; nothing is "
+                     "called identified")
     muscle_scales = {}
     for muscle, column in problem.columns.items():
         factors = {"max_isometric_force": float(scales["strength"][column]),
@@ -392,11 +643,13 @@ def calibrate(model, data: CalibrationTrials, *, strength: str = "groups", lengt
         "knee_angle_deg": data.condition_angle_deg, "angle_deg": data.angle_deg, "measured_nm": data.torque_nm,
         "predicted_nm": fast, "fast_nm": fast, "generic_nm": generic, "fold": "fit"})
     calibration = Calibration(
-        subject=data.subject, parameters=rows, muscle_scales=muscle_scales, gains=gains, shape_factor=float(shape),
-        fit={}, predictions=predictions, notes=notes, x=x,
+        subject=data.subject, parameters=rows, muscle_scales=muscle_scales, gains=gains_fitted,
+        shape_factor=float(shape), fit={}, predictions=predictions, notes=notes, x=x,
+        parameter_set=choice.name, parameter_set_reason=choice.reason, confounded=intervals["pairs"],
+        covariance=intervals["covariance"],
         optimiser={"method": "scipy.optimize.least_squares (trf)", "status": int(result.status),
-                   "message": str(result.message), "nfev": int(result.nfev), "cost": float(result.cost),
-                   "seconds": 0.0})
+                   "message": str(result.message), "nfev": nfev, "cost": float(result.cost),
+                   "noise_sd_nm": float(np.mean(noise_sd)), "seconds": 0.0})
     calibration.fit = {**fit_metrics(data.torque_nm, fast, peak_nm=data.peak_nm), "peak_nm": data.peak_nm,
                        "opensim_checked": False, "evaluator_max_difference_nm": float("nan")}
     if opensim_check:
@@ -405,15 +658,89 @@ def calibrate(model, data: CalibrationTrials, *, strength: str = "groups", lengt
     return calibration
 
 
-def _standard_deviations(jacobian) -> np.ndarray:
-    """Approximate standard deviation of each parameter at the optimum: the square root of the
-    diagonal of (JᵀJ)⁻¹, J the Jacobian of the weighted residuals (torques and regularising term)."""
-    jacobian = np.asarray(jacobian, dtype=float)
-    try:
-        covariance = np.linalg.pinv(jacobian.T @ jacobian)
-    except np.linalg.LinAlgError:
-        return np.full(jacobian.shape[1], np.nan)
-    return np.sqrt(np.clip(np.diag(covariance), 0.0, None))
+def parameter_intervals(problem: "_Problem", x, *, noise_sd, dof: int | None) -> dict:
+    """The fit's covariance, each parameter's standard deviation and 95 % interval, and the
+    confounded pairs (see the module's text). ``noise_sd`` the trials' torque scatter (N·m; NaN
+    without residual degrees of freedom: no interval), or each trial's known uncertainty (an
+    array, ``dof`` None: the normal quantile)."""
+    from scipy.stats import norm
+    from scipy.stats import t as student
+
+    x = np.asarray(x, dtype=float)
+    k = len(x)
+    names = [p.name for p in problem.params]
+    out = {"names": names, "sd": np.full(k, np.nan), "half_width": np.full(k, np.nan),
+           "ci95": [(float("nan"), float("nan"))] * k, "confounded_with": [[] for _ in range(k)], "pairs": [],
+           "covariance": None}
+    noise = np.broadcast_to(np.asarray(noise_sd, dtype=float), (len(problem.data),))
+    if not (np.all(np.isfinite(noise)) and np.all(noise > 0) and (dof is None or dof > 0)):
+        return out
+    jacobian = np.empty((len(problem.data), k))
+    for j in range(k):
+        step = 1e-4 * (problem.high[j] - problem.low[j])
+        up, down = x.copy(), x.copy()
+        up[j] += step
+        down[j] -= step
+        jacobian[:, j] = (problem.predict(up) - problem.predict(down)) / (2 * step)
+    weighted = jacobian / noise[:, None]
+    information = weighted.T @ weighted + np.diag(1.0 / problem.width ** 2)
+    covariance = np.linalg.inv(information)  # positive definite: the regularising term is on the diagonal
+    sd = np.sqrt(np.clip(np.diag(covariance), 0.0, None))
+    quantile = float(student.ppf(0.5 + CI_LEVEL / 2, dof)) if dof is not None else float(norm.ppf(0.5 + CI_LEVEL / 2))
+    half = quantile * sd
+    out.update(sd=sd, half_width=half, covariance=covariance,
+               ci95=[(float(max(v - h, p.low)), float(min(v + h, p.high))) for v, h, p in zip(x, half, problem.params)])
+    correlation = covariance / np.outer(sd, sd)
+    sets = []
+    for i in range(k):  # pairs that trade off
+        for j in range(i + 1, k):
+            if abs(correlation[i, j]) > CONFOUNDED_R:
+                sets.append(([i, j], float(correlation[i, j])))
+    for i, p in enumerate(problem.params):  # a strength and its group's EMG gains, together
+        if p.kind != "strength":
+            continue
+        channels = {c for muscle in p.targets for c in problem.evaluator.model.muscle_map.rules.get(muscle, ())}
+        gains = [j for j, q in enumerate(problem.params) if q.kind == "emg_gain" and q.targets[0] in channels]
+        if len(gains) < 2:
+            continue  # one gain: a pair, above
+        c = covariance[np.ix_(gains, [i])][:, 0]
+        multiple = math.sqrt(max(0.0, float(c @ np.linalg.solve(covariance[np.ix_(gains, gains)], c)) / covariance[i, i]))
+        if multiple > CONFOUNDED_R:
+            sets.append(([i, *gains], multiple))
+    for members, r in sets:
+        for a in members:
+            out["confounded_with"][a].extend(b for b in members if b != a and b not in out["confounded_with"][a])
+        out["pairs"].append(_confounded_set(names, x, covariance, members, r, quantile))
+    return out
+
+
+def _confounded_set(names, x, covariance, indices, r, quantile) -> dict:
+    """Parameters that trade off (a pair, correlation ``r``; or a strength and its group's gains,
+    multiple correlation ``r``) and the combination of them the torques fix: the least uncertain
+    direction of their covariance in log terms (``x_0 · x_1^c1 · ...``) when all are positive, its
+    value and 95 % interval."""
+    members = [names[i] for i in indices]
+    entry = {"parameters": members, "r": float(r), "combination": None}
+    what = f"correlation {r:+.2f}" if len(members) == 2 else f"multiple correlation {r:.2f}"
+    text = (f"{members[0]} and {', '.join(members[1:])} trade off ({what}): the torques fix a combination of "
+            "them, not each")
+    values = x[indices]
+    if np.all(values > 0):
+        sub = covariance[np.ix_(indices, indices)] / np.outer(values, values)  # covariance of the logs
+        _, vectors = np.linalg.eigh(sub)
+        direction = vectors[:, 0] / vectors[0, 0]
+        value = float(np.exp(direction @ np.log(values)))
+        spread = quantile * math.sqrt(max(float(direction @ sub @ direction), 0.0))
+        low, high = value * math.exp(-spread), value * math.exp(spread)
+        entry["combination"] = {"exponents": [float(e) for e in direction], "value": value, "ci95": [low, high]}
+        product = " x ".join([members[0]] + [f"{m}^{e:.2f}" for m, e in zip(members[1:], direction[1:])])
+        text += f": {product} = {value:.3g} (95 % {low:.3g}-{high:.3g})"
+    entry["text"] = text
+    return entry
+
+
+def _finite_or_none(value):
+    return float(value) if value is not None and math.isfinite(float(value)) else None
 
 
 def _strength_start(problem: _Problem, x0) -> float:
@@ -473,6 +800,8 @@ def _safe(text: str) -> str:
     return "".join(c if c.isalnum() or c in "-_." else "_" for c in str(text)) or "subject"
 
 
-__all__ = ["Calibration", "CalibrationTrials", "EXCLUDING_FLAGS", "MIN_ANGLES_FOR_LENGTHS", "MIN_TRIALS",
-           "REFUSING_FLAGS", "TORQUE_UNIT_FRACTION", "active_torques", "calibrate", "calibration_trials", "check_identifiable",
-           "fit_metrics", "generic_prediction", "opensim_torques"]
+__all__ = ["CI_LEVEL", "CONFOUNDED_R", "Calibration", "CalibrationTrials", "EXCLUDING_FLAGS", "GROUP_LOAD_FRACTION",
+           "IDENTIFIED_HALF_WIDTH", "MIN_ANGLES_FOR_LENGTHS", "MIN_TRIALS", "PARAMETER_CHOICES", "PARAMETER_SETS",
+           "ParameterChoice", "REFUSING_FLAGS", "TORQUE_UNIT_FRACTION", "TRIALS_PER_PARAMETER", "active_torques",
+           "calibrate", "calibration_trials", "check_identifiable", "choose_parameters", "fit_metrics",
+           "generic_prediction", "group_loads", "opensim_torques", "parameter_entry", "parameter_intervals"]

@@ -36,10 +36,17 @@ Bounds (:data:`BOUNDS`), each from the literature:
 
 The fit keeps each parameter near its generic value unless the torques say otherwise: a
 regularising term (:data:`PRIOR_WIDTH`, in units of the parameter's bound width) is added to the
-torque residuals (Tikhonov regularisation towards the generic model). The strength scale and the
-gain of a channel multiply each other in the torque (they are confounded), so the gain's term is
-the stronger: the study's normalisation is taken at its word unless the torques contradict it,
-and the strength scale is relative to that normalisation.
+torque residuals (Tikhonov regularisation towards the generic model).
+
+EMG gains are **relative** by default (``gains="relative"``): each group's reference channel
+(:data:`REFERENCE_CHANNELS`: RF for the quadriceps, ST for the hamstrings, MG for the triceps
+surae, or the group's first recorded channel) keeps gain 1 and the other channels of the group get
+a gain relative to it. The strength scale and the reference channel's gain multiply each other in
+the torque (in the linear range they are exactly confounded), so fitting both says nothing more:
+the group's strength absorbs the reference channel's scale and is **relative to the study's EMG
+normalisation** (the paper's, to each subject's strongest RF trial), not an absolute strength.
+``gains="absolute"`` fits a gain for every channel, the reference too; the fit then reports the
+strength and the reference gain as a confounded pair whose product is what the torques identify.
 
 References
 ----------
@@ -96,6 +103,12 @@ GENERIC: dict[str, float] = {"strength": 1.0, "optimal_fiber_length": 1.0, "tend
 AT_BOUND_FRACTION = 1e-3
 
 GROUPINGS = ("groups", "muscles")
+GAIN_MODES = ("relative", "absolute")
+#: The channel of each group whose EMG gain stays 1 with relative gains (the first recorded one of
+#: the group's channels when it is not recorded).
+REFERENCE_CHANNELS: dict[str, str] = {"quadriceps": "RF", "hamstrings": "ST", "triceps_surae": "MG"}
+#: What a strength scale is relative to (the labels of the parameters table and ``--json``).
+STRENGTH_RELATIVE_TO = "the study's EMG normalisation (activation = EMG / the subject's reference)"
 
 
 @dataclass(frozen=True)
@@ -145,7 +158,8 @@ def muscle_groups(model) -> dict[str, tuple[str, ...]]:
 
 
 def parameter_set(model, *, strength: str = "groups", lengths: str = "groups", fit_lengths: bool = True,
-                  fit_emg: bool = True, channels=None, groups=None) -> list[Parameter]:
+                  fit_emg: bool = True, fit_shape: bool | None = None, gains: str = "relative", channels=None,
+                  groups=None) -> list[Parameter]:
     """The parameters a calibration of ``model`` fits, in a fixed order.
 
     Parameters
@@ -157,7 +171,12 @@ def parameter_set(model, *, strength: str = "groups", lengths: str = "groups", f
         Fit optimal fibre and tendon slack length scales (False: strength only, e.g. when the
         trials are at one knee angle, which cannot place the torque-angle curve).
     fit_emg : bool, default=True
-        Fit the EMG gains and the shape factor (False: the activations are taken as they are).
+        Fit the EMG gains (False: the activations are taken as they are).
+    fit_shape : bool, optional
+        Fit the shape factor A (default: as ``fit_emg``).
+    gains : {"relative", "absolute"}, default="relative"
+        Relative: no gain for each group's reference channel (:data:`REFERENCE_CHANNELS`), whose
+        scale its strength absorbs; absolute: a gain for every channel (see the module's text).
     channels : sequence of str, optional
         The channels recorded (gains only for those that drive a calibrated muscle).
     groups : sequence of str, optional
@@ -165,6 +184,8 @@ def parameter_set(model, *, strength: str = "groups", lengths: str = "groups", f
     """
     check_option("strength", strength, GROUPINGS)
     check_option("lengths", lengths, GROUPINGS)
+    check_option("gains", gains, GAIN_MODES)
+    fit_shape = fit_emg if fit_shape is None else fit_shape
     wanted = groups
     groups = muscle_groups(model)
     if wanted is not None:
@@ -190,17 +211,30 @@ def parameter_set(model, *, strength: str = "groups", lengths: str = "groups", f
     if fit_lengths:
         add("optimal_fiber_length", lengths)
         add("tendon_slack_length", lengths)
+    recorded = set(CANONICAL_MUSCLES if channels is None else channels)
     if fit_emg:
         driving = {c for members in groups.values() for m in members for c in model.muscle_map.rules[m]}
-        recorded = set(CANONICAL_MUSCLES if channels is None else channels)
+        references = {reference_channel(group, recorded) for group in groups} if gains == "relative" else set()
         low, high, _ = BOUNDS["emg_gain"]
         for channel in CANONICAL_MUSCLES:
-            if channel in driving and channel in recorded:
+            if channel in driving and channel in recorded and channel not in references:
                 params.append(Parameter(f"emg_gain:{channel}", "emg_gain", (channel,), low, high))
+    if fit_shape:
         low, high, _ = BOUNDS["shape_factor"]
         params.append(Parameter("shape_factor", "shape_factor", (), low, high))
     return params
 
 
-__all__ = ["AT_BOUND_FRACTION", "BOUNDS", "GENERIC", "GROUPINGS", "MUSCLE_GROUPS", "PRIOR_WIDTH", "Parameter",
-           "activation_from_emg", "muscle_groups", "parameter_set"]
+def reference_channel(group: str, recorded=None) -> str | None:
+    """The channel of ``group`` whose gain relative gains keep at 1 (:data:`REFERENCE_CHANNELS`, or
+    the group's first recorded channel when that one is not recorded; None when none is)."""
+    recorded = set(CANONICAL_MUSCLES if recorded is None else recorded)
+    preferred = REFERENCE_CHANNELS.get(group)
+    if preferred in recorded:
+        return preferred
+    return next((c for c in MUSCLE_GROUPS[group] if c in recorded), None)
+
+
+__all__ = ["AT_BOUND_FRACTION", "BOUNDS", "GAIN_MODES", "GENERIC", "GROUPINGS", "MUSCLE_GROUPS", "PRIOR_WIDTH",
+           "Parameter", "REFERENCE_CHANNELS", "STRENGTH_RELATIVE_TO", "activation_from_emg", "muscle_groups",
+           "parameter_set", "reference_channel"]

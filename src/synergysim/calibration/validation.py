@@ -6,7 +6,9 @@
 - ``leave-one-trial-out``: one fold per trial.
 
 Each fold is a fresh calibration (same options, started from the generic model like the full one,
-so nothing of the held-out trials leaks into it), and the held-out trials' torques are computed by
+so nothing of the held-out trials leaks into it; with ``parameters="auto"`` each fold chooses its
+own set from its trials, never a richer one than the whole subject's), and the held-out trials'
+torques are computed by
 OpenSim on that fold's calibrated leg. Beside them, the uncalibrated generic model's torques of the
 same trials (from the study's activations) show what the calibration gains.
 """
@@ -20,7 +22,9 @@ import numpy as np
 import pandas as pd
 
 from synergysim.calibration.evaluator import LegEvaluator
-from synergysim.calibration.fit import CalibrationTrials, active_torques, calibrate, fit_metrics, generic_prediction
+from synergysim.calibration.fit import (
+    CalibrationTrials, active_torques, calibrate, choose_parameters, fit_metrics, generic_prediction,
+)
 from synergysim.errors import InputError, check_option
 
 CV_SCHEMES = ("leave-one-angle-out", "leave-one-trial-out", "none")
@@ -54,8 +58,8 @@ def cross_validate(model, data: CalibrationTrials, scheme: str, *, evaluator: Le
     data : CalibrationTrials
     scheme : {"leave-one-angle-out", "leave-one-trial-out", "none"}
     **options
-        Passed to :func:`synergysim.calibration.fit.calibrate` (``strength``, ``lengths``,
-        ``fit_lengths``, ``fit_emg``).
+        Passed to :func:`synergysim.calibration.fit.calibrate` (``parameters``, ``strength``,
+        ``lengths``, ``fit_lengths``, ``fit_emg``, ``gains``, ``groups``).
 
     Returns
     -------
@@ -73,6 +77,12 @@ def cross_validate(model, data: CalibrationTrials, scheme: str, *, evaluator: Le
     if not masks:
         return pd.DataFrame(), {"scheme": scheme, "folds": 0}
     evaluator = evaluator or LegEvaluator(model, data.angle_deg)
+    if options.get("parameters", "auto") == "auto" and "richest" not in options:
+        choice_options = {k: v for k, v in options.items() if k in (
+            "parameters", "strength", "lengths", "fit_lengths", "fit_emg", "gains", "groups")}
+        whole = choose_parameters(model, data, evaluator=evaluator, **choice_options)
+        # the folds calibrate the same groups as the whole subject, with no richer a set
+        options = {**options, "richest": whole.name, "groups": whole.groups}
     predicted = np.full(len(data), np.nan)
     held = [""] * len(data)
     with tempfile.TemporaryDirectory(prefix="synergysim-cv-") as folder:

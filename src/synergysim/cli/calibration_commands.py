@@ -16,8 +16,13 @@ from synergysim.errors import InputError
 
 #: Library parameters and config options -> the command-line option, so an error names what the user typed.
 _OPTION_NAMES = {"cv": "--cv", "body_mass_kg": "--body-mass", "[calibration] body_mass_kg": "--body-mass",
-                 "sex": "--sex", "torque_nm_per_unit": "--torque-scale", "[model] joint": "--joint"}
+                 "sex": "--sex", "torque_nm_per_unit": "--torque-scale", "[model] joint": "--joint",
+                 "parameters": "--parameters"}
 CV_CHOICES = ("leave-one-angle-out", "leave-one-trial-out", "none")
+#: ``--parameters`` (the calibration's sets; :data:`synergysim.calibration.fit.PARAMETER_CHOICES`,
+#: written out so ``synergysim --help`` imports nothing heavy; a test holds them equal).
+PARAMETER_CHOICES = ("auto", "strength+lengths+gains+shape", "strength+lengths+gains", "strength+lengths",
+                     "strength+gains+shape", "strength+gains", "strength")
 
 
 class TorqueScale(click.ParamType):
@@ -76,16 +81,21 @@ def remove_if_empty(folders: list[Path]) -> None:
               help="TOML file with the parameters of every stage ([calibration], [reading], [activations], [model] ...).")
 @click.option("--joint", default=None, help="The task's joint ([model] joint); the calibration is the knee "
                                             "extension's for now, another joint is refused.")
+@click.option("--parameters", "parameter_set", type=click.Choice(PARAMETER_CHOICES), default=None,
+              help="The parameters fitted ([calibration] parameters): auto (default: the richest set the trials "
+                   "support) or a set.")
 @click.option("--progress", "show_progress", is_flag=True, help="Progress lines on stderr (recordings read, subjects calibrated).")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON document: subjects (parameters, fit, cv) and predictions.")
 def calibrate_command(study, out, cv, normative, body_mass_kg, sex, method, torque_nm_per_unit, config_path,
-                      joint, show_progress, as_json):
+                      joint, parameter_set, show_progress, as_json):
     """Calibrate each subject of STUDY to its measured knee torques and write OUT.
 
-    Per subject: strength scales per muscle group, optimal fibre and tendon slack length scales, EMG
-    gains and the shape factor A, fitted within published bounds (scipy least squares on the fast
-    evaluator, re-checked with OpenSim); the calibrated model as OUT/<subject>.osim; the fit (R²,
-    RMSE in N·m and % of peak) and the cross-validation beside the uncalibrated model.
+    Per subject: strength scales of the muscle groups the trials load, optimal fibre and tendon
+    slack length scales, EMG gains and the shape factor A, as many as the trials support
+    (--parameters), fitted within published bounds (scipy least squares on the fast evaluator,
+    re-checked with OpenSim), each with its 95 % interval and whether the torques identify it; the
+    calibrated model as OUT/<subject>.osim; the fit (R², RMSE in N·m and % of peak) and the
+    cross-validation beside the uncalibrated model.
     """
     from synergysim.study import load_config
     from synergysim.study.calibration import calibrate_study
@@ -101,6 +111,8 @@ def calibrate_command(study, out, cv, normative, body_mass_kg, sex, method, torq
         overrides.setdefault("calibration", {})["sex"] = sex
     if joint is not None:
         overrides.setdefault("model", {})["joint"] = joint
+    if parameter_set is not None:
+        overrides.setdefault("calibration", {})["parameters"] = parameter_set
     created = folders_to_create(out)
     try:
         config = load_config(config_path, overrides=overrides)
@@ -123,6 +135,15 @@ def calibrate_command(study, out, cv, normative, body_mass_kg, sex, method, torq
                      f"(uncalibrated R² {cv_metrics['uncalibrated']['r2']:.3f}, RMSE "
                      f"{cv_metrics['uncalibrated']['rmse_nm']:.1f} N·m)")
         click.echo(line)
+        if subject["parameter_set"]:
+            click.echo(f"  parameters: {subject['parameter_set_reason']}")
+        for name, entry in subject["parameters"].items():
+            low, high = entry["ci95"]
+            interval = f"95 % {low:.3g}-{high:.3g}" if low is not None else "no interval"
+            state = "identified" if entry["identified"] else "not identified"
+            if entry.get("confounded_with"):
+                state += f" (trades off with {', '.join(entry['confounded_with'])})"
+            click.echo(f"  {name} = {entry['value']:.3g} ({interval}; {state})")
         for hit in subject["bounds_hit"]:
             click.echo(f"  on a bound: {hit}")
         click.echo(f"  model: {Path(out) / subject['osim']}")

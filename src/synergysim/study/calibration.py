@@ -34,16 +34,18 @@ from synergysim.recording import CANONICAL_MUSCLES
 #: The ``[calibration]`` section's own options (see :mod:`synergysim.study.config`).
 CALIBRATION_DEFAULTS = {
     "enabled": "auto", "cv": "leave-one-angle-out", "normative": False, "body_mass_kg": None, "sex": "male",
-    "strength": "groups", "lengths": "groups", "fit_emg": True,
+    "strength": "groups", "lengths": "groups", "fit_emg": True, "parameters": "auto", "gains": "relative",
+    "groups": "auto",
 }
 ENABLED_CHOICES = ("auto", "on", "off")
 #: Tables a calibrated run adds.
 CALIBRATION_TABLES = ("calibration_parameters", "calibration_fit", "calibration_predictions")
-PARAMETER_COLUMNS = ["subject", "model", "name", "kind", "targets", "value", "generic", "low", "high", "at_bound", "sd",
-                     "identified", "source"]
-FIT_COLUMNS = ["subject", "model", "n_trials", "peak_nm", "r2", "rmse_nm", "rmse_pct", "bias_nm", "cv", "cv_r2",
-               "cv_rmse_nm", "cv_rmse_pct", "cv_bias_nm", "generic_r2", "generic_rmse_nm", "generic_rmse_pct",
-               "generic_bias_nm", "bounds_hit", "seconds", "evaluator_max_difference_nm", "osim"]
+PARAMETER_COLUMNS = ["subject", "model", "name", "kind", "targets", "value", "ci95_low", "ci95_high", "sd", "identified",
+                     "bound_hit", "at_bound", "confounded_with", "relative_to", "generic", "low", "high", "source"]
+FIT_COLUMNS = ["subject", "model", "parameter_set", "parameter_set_reason", "n_trials", "peak_nm", "r2", "rmse_nm",
+               "rmse_pct", "bias_nm", "noise_sd_nm", "cv", "cv_r2", "cv_rmse_nm", "cv_rmse_pct", "cv_bias_nm", "generic_r2",
+               "generic_rmse_nm", "generic_rmse_pct", "generic_bias_nm", "bounds_hit", "confounded", "seconds",
+               "evaluator_max_difference_nm", "osim"]
 PREDICTION_COLUMNS = ["recording", "subject", "knee_angle_deg", "angle_deg", "trial", "measured_nm", "predicted_nm",
                       "generic_nm", "fold", "held_out"]
 
@@ -59,6 +61,7 @@ def calibration_mode(options: dict, trials: pd.DataFrame, *, task=None) -> str:
     knee extension's: for another ``task`` (:class:`synergysim.task.Task`) ``"auto"`` is off, and
     ``"on"`` or ``normative`` an InputError."""
     enabled = options.get("enabled", "auto")
+    fit_options(options)  # a bad group name is refused before anything is read
     if enabled not in ENABLED_CHOICES:
         raise InputError("[calibration] enabled", f"allowed values are {', '.join(map(repr, ENABLED_CHOICES))}, "
                                                   f"but got {enabled!r} instead")
@@ -102,6 +105,26 @@ def body_mass(options: dict, subject: str, model_options: dict | None = None) ->
     if isinstance(given, bool) or not isinstance(given, (int, float)) or not math.isfinite(float(given)):
         raise InputError("[calibration] body_mass_kg", f"expected a body mass in kg, got {given!r}")
     return float(given)
+
+
+def fit_options(options: dict) -> dict:
+    """The keyword arguments of :func:`synergysim.calibration.calibrate` from a ``[calibration]``
+    section (``parameters``, ``gains``, ``groups``, ``strength``, ``lengths``, ``fit_emg``); an
+    unknown group is an InputError naming ``[calibration] groups``."""
+    from synergysim.calibration.parameters import MUSCLE_GROUPS
+
+    groups = options.get("groups", "auto")
+    if groups == "auto" or groups is None:
+        groups = None
+    else:
+        groups = [groups] if isinstance(groups, str) else list(groups)
+        unknown = [g for g in groups if g not in MUSCLE_GROUPS]
+        if unknown or not groups:
+            raise InputError("[calibration] groups", f"allowed values are \"auto\" or a list of "
+                                                     f"{', '.join(map(repr, MUSCLE_GROUPS))}, but got {options.get('groups')!r}")
+    return {"parameters": options.get("parameters", "auto"), "gains": options.get("gains", "relative"), "groups": groups,
+            "strength": options.get("strength", "groups"), "lengths": options.get("lengths", "groups"),
+            "fit_emg": bool(options.get("fit_emg", True))}
 
 
 def _model_label(mode: str, sex: str | None = None, mass: float | None = None) -> str:
@@ -148,8 +171,7 @@ def calibrate_subjects(activations: pd.DataFrame, trials: pd.DataFrame, model, o
 
     subjects = sorted(activations["subject"].dropna().astype(str).unique())
     out = {"mode": mode, "subjects": {}, "parameters": [], "fit": [], "predictions": [], "failures": {}}
-    fit_options = {"strength": options.get("strength", "groups"), "lengths": options.get("lengths", "groups"),
-                   "fit_emg": bool(options.get("fit_emg", True))}
+    fitting = fit_options(options)
     cv = options.get("cv", "none")
     normative_cache: dict = {}
     with tempfile.TemporaryDirectory(prefix="synergysim-calibrate-") as folder:
@@ -172,12 +194,12 @@ def calibrate_subjects(activations: pd.DataFrame, trials: pd.DataFrame, model, o
                 else:
                     label = _model_label(mode)
                     data = calibration_trials(activations, trials, subject=subject)
-                    calibration = calibrate(model, data, osim_path=path, **fit_options)
+                    calibration = calibrate(model, data, osim_path=path, **fitting)
                     predictions = calibration.predictions.assign(held_out="")
                     cv_metrics = None
                     if cv != "none":
                         try:
-                            cv_table, cv_metrics = cross_validate(model, data, cv, **fit_options)
+                            cv_table, cv_metrics = cross_validate(model, data, cv, **fitting)
                         except InputError as error:
                             if strict:
                                 raise
@@ -199,16 +221,23 @@ def calibrate_subjects(activations: pd.DataFrame, trials: pd.DataFrame, model, o
             out["subjects"][subject] = {"model": label, "osim": osim, "gains": gains,
                                         "shape_factor": float(calibration.shape_factor), "notes": calibration.notes,
                                         "fit": fit, "cv": cv_metrics,
-                                        "parameters": calibration.parameter_values()}
+                                        "parameters": calibration.parameter_summary(),
+                                        "parameter_set": calibration.parameter_set,
+                                        "parameter_set_reason": calibration.parameter_set_reason,
+                                        "confounded": calibration.confounded}
             out["parameters"].extend(_rows(calibration, subject, label))
             generic = (cv_metrics or {}).get("generic") or _generic_metrics(calibration)
             out["fit"].append({
-                "subject": subject, "model": label, "n_trials": int(fit["n"]), "peak_nm": fit["peak_nm"],
-                "r2": fit["r2"], "rmse_nm": fit["rmse_nm"], "rmse_pct": fit["rmse_pct"], "bias_nm": fit["bias_nm"],
+                "subject": subject, "model": label, "parameter_set": calibration.parameter_set,
+                "parameter_set_reason": calibration.parameter_set_reason, "n_trials": int(fit["n"]),
+                "peak_nm": fit["peak_nm"], "r2": fit["r2"], "rmse_nm": fit["rmse_nm"], "rmse_pct": fit["rmse_pct"],
+                "bias_nm": fit["bias_nm"], "noise_sd_nm": calibration.optimiser.get("noise_sd_nm", float("nan")),
                 "cv": cv if mode != "normative" else "none",
                 **{f"cv_{k}": (cv_metrics or {}).get(k, float("nan")) for k in ("r2", "rmse_nm", "rmse_pct", "bias_nm")},
                 **{f"generic_{k}": generic.get(k, float("nan")) for k in ("r2", "rmse_nm", "rmse_pct", "bias_nm")},
-                "bounds_hit": "; ".join(calibration.bounds_hit), "seconds": time.perf_counter() - started,
+                "bounds_hit": "; ".join(calibration.bounds_hit),
+                "confounded": "; ".join(pair["text"] for pair in calibration.confounded),
+                "seconds": time.perf_counter() - started,
                 "evaluator_max_difference_nm": fit.get("evaluator_max_difference_nm", float("nan")),
                 "osim": f"{osim_folder}{subject}.osim"})
             for row in predictions.to_dict(orient="records"):
@@ -255,8 +284,11 @@ def tables(result: dict | None) -> dict[str, pd.DataFrame]:
 
 
 def json_document(result: dict) -> dict:
-    """The ``synergysim calibrate --json`` document: ``subjects`` (``subject``, ``parameters``,
-    ``fit`` {r2, rmse_nm, ...}, ``cv`` {r2, rmse_nm, ...}, and ``model``, ``osim``, ``bounds_hit``)
+    """The ``synergysim calibrate --json`` document: ``subjects`` (``subject``, ``parameters`` (name
+    -> {``value``, ``ci95`` [lo, hi], ``identified``, ``bound_hit``}, and ``confounded_with``,
+    ``relative_to`` when set), ``parameter_set`` and ``parameter_set_reason``, ``confounded`` (the
+    pairs that trade off), ``fit`` {r2, rmse_nm, ...}, ``cv`` {r2, rmse_nm, ...}, and ``model``,
+    ``osim``, ``bounds_hit``, ``notes``)
     and ``predictions`` (``recording``, ``subject``, ``knee_angle_deg``, ``trial``, ``measured_nm``,
     ``predicted_nm``, ``fold``; and ``uncalibrated_nm``) of the study's trials (a normative
     calibration, fitted to no trial, has none)."""
@@ -268,6 +300,8 @@ def json_document(result: dict) -> dict:
         subjects.append({
             "subject": subject,
             "parameters": entry["parameters"],
+            "parameter_set": entry.get("parameter_set", ""), "parameter_set_reason": entry.get("parameter_set_reason", ""),
+            "confounded": entry.get("confounded", []), "notes": list(entry.get("notes", [])),
             "fit": {"r2": row["r2"], "rmse_nm": row["rmse_nm"], "rmse_pct": row["rmse_pct"], "bias_nm": row["bias_nm"],
                     "n": row["n_trials"]},
             "cv": None if cv is None else {"r2": cv["r2"], "rmse_nm": cv["rmse_nm"], "rmse_pct": cv["rmse_pct"],
@@ -369,5 +403,5 @@ def calibrate_study(path, config=None, *, out, cv: str | None = None, normative:
 
 
 __all__ = ["CALIBRATION_DEFAULTS", "CALIBRATION_TABLES", "ENABLED_CHOICES", "body_mass", "calibrate_study",
-           "calibrate_subjects",
+           "calibrate_subjects", "fit_options",
            "calibrated_activations", "calibration_mode", "has_torque", "json_document", "tables"]
