@@ -32,23 +32,46 @@ def test_calibrate_json_is_the_documented_document(torque_study, tmp_path):
     assert set(document) == {"subjects", "predictions"}
     assert [s["subject"] for s in document["subjects"]] == ["p1", "p2"]
     for subject in document["subjects"]:
-        assert {"subject", "parameters", "fit", "cv"} <= set(subject)
+        assert {"subject", "parameters", "parameter_set", "parameter_set_reason", "confounded", "fit", "cv"} <= set(subject)
         assert {"r2", "rmse_nm"} <= set(subject["fit"]) and {"r2", "rmse_nm"} <= set(subject["cv"])
         assert subject["cv"]["r2"] >= 0.9 and subject["cv"]["rmse_pct"] <= 10.0
-        assert 0.5 <= subject["parameters"]["strength:quadriceps"] <= 2.5
+        # issue 18: each parameter as {"value", "ci95": [lo, hi], "identified", "bound_hit"}, today's names
+        assert "strength:quadriceps" in subject["parameters"] and "optimal_fiber_length:quadriceps" in subject["parameters"]
+        for name, entry in subject["parameters"].items():
+            assert {"value", "ci95", "identified", "bound_hit"} <= set(entry), name
+            low, high = entry["ci95"]
+            assert low <= entry["value"] <= high and isinstance(entry["identified"], bool)
+            assert not (entry["identified"] and (entry["bound_hit"] or entry.get("confounded_with")))
+        strength = subject["parameters"]["strength:quadriceps"]
+        assert 0.5 <= strength["value"] <= 2.5 and strength["relative_to"].startswith("the study's EMG normalisation")
+        assert subject["parameter_set"] == "strength+lengths+gains+shape"  # 4 angles x 5 trials: run by default
+        assert "20 usable trials at 4 angle(s)" in subject["parameter_set_reason"]
         assert (out / subject["osim"]).is_file()
     files = {r["file"]: r for r in truth["recordings"]}
     predictions = document["predictions"]
-    assert len(predictions) == 2 * 24 * 2  # every trial fitted and predicted held out
+    assert len(predictions) == 2 * 20 * 2  # every trial fitted and predicted held out
     assert {p["fold"] for p in predictions} == {"fit", "cv"}
     for p in predictions:
         assert set(p) >= {"recording", "subject", "knee_angle_deg", "trial", "measured_nm", "predicted_nm", "fold"}
         assert p["recording"] in files and (folder / p["recording"]).is_file()  # relative to STUDY
-        assert 1 <= p["trial"] <= 6 and p["knee_angle_deg"] == files[p["recording"]]["knee_angle_deg"]
+        assert 1 <= p["trial"] <= 5 and p["knee_angle_deg"] == files[p["recording"]]["knee_angle_deg"]
     for name in ("calibration.json", "measured_vs_predicted.png", "calibration_fit.csv", "calibration_parameters.parquet"):
         assert (out / name).is_file()
     assert json.loads((out / "calibration.json").read_text()) == document
     assert not (tmp_path / "opensim.log").exists()  # OpenSim is silenced
+    import pandas as pd
+
+    table = pd.read_parquet(out / "calibration_parameters.parquet")  # the table carries the same columns
+    assert {"value", "ci95_low", "ci95_high", "identified", "bound_hit", "confounded_with", "relative_to"} <= set(table)
+    assert {"parameter_set", "parameter_set_reason", "confounded"} <= set(pd.read_parquet(out / "calibration_fit.parquet"))
+
+
+def test_the_cli_parameter_sets_are_the_librarys():
+    from synergysim.calibration.fit import PARAMETER_CHOICES
+    from synergysim.cli.calibration_commands import PARAMETER_CHOICES as CLI_CHOICES
+    from synergysim.schema import KEYS
+
+    assert CLI_CHOICES == PARAMETER_CHOICES == KEYS["calibration", "parameters"].choices
 
 
 @pytest.fixture(scope="module")
@@ -94,9 +117,18 @@ def test_torque_without_newton_metres_exits_2(small_torque_study, tmp_path):
     _one_line_error(result, "unscaled", "--torque-scale")
 
 
-def test_too_few_angles_exits_2_naming_the_subject_and_what_is_missing(small_torque_study, tmp_path):
-    result = _run("calibrate", str(small_torque_study[0]), "--out", str(tmp_path / "out"), "--cv", "none")
-    _one_line_error(result, "p1", "2 knee angle(s) (0, 60 deg)", "at least 3 angles")
+def test_too_few_angles_fit_what_they_can_or_exit_2_naming_the_option(small_torque_study, tmp_path):
+    """2 angles x 3 trials: by default the strength alone (the lengths need 3 angles), and the
+    result says why; asking for the lengths is exit 2 naming the subject, what is missing and the
+    options."""
+    result = _run("calibrate", str(small_torque_study[0]), "--out", str(tmp_path / "out"), "--cv", "none", "--json")
+    assert result.returncode == 0, result.stderr
+    subject = json.loads(result.stdout)["subjects"][0]
+    assert subject["parameter_set"] == "strength" and list(subject["parameters"]) == ["strength:quadriceps"]
+    assert "the lengths need trials at 3 angles or more" in subject["parameter_set_reason"]
+    refused = _run("calibrate", str(small_torque_study[0]), "--out", str(tmp_path / "lengths"), "--cv", "none",
+                   "--parameters", "strength+lengths")
+    _one_line_error(refused, "p1", "2 knee angle(s) (0, 60 deg)", "at least 3 angles", "[calibration] parameters")
 
 
 def test_a_study_without_torque_exits_2_unless_normative(small_torque_study, tmp_path):
@@ -131,14 +163,15 @@ def test_a_refused_calibrate_leaves_no_empty_out_it_created(small_torque_study, 
     path created are gone; an OUT that was there before stays, with what it holds."""
     study = str(small_torque_study[0])
     nested = tmp_path / "new" / "out"
-    _one_line_error(_run("calibrate", study, "--out", str(nested), "--cv", "none"), "at least 3 angles")
+    refuse = ("--cv", "none", "--parameters", "strength+lengths")
+    _one_line_error(_run("calibrate", study, "--out", str(nested), *refuse), "at least 3 angles")
     assert list(tmp_path.iterdir()) == []
     existing = tmp_path / "existing"
     existing.mkdir()
     (existing / "notes.txt").write_text("mine\n")
-    _one_line_error(_run("calibrate", study, "--out", str(existing), "--cv", "none"), "at least 3 angles")
+    _one_line_error(_run("calibrate", study, "--out", str(existing), *refuse), "at least 3 angles")
     assert [p.name for p in existing.iterdir()] == ["notes.txt"]
     empty = tmp_path / "empty"
     empty.mkdir()
-    _one_line_error(_run("calibrate", study, "--out", str(empty), "--cv", "none"), "at least 3 angles")
+    _one_line_error(_run("calibrate", study, "--out", str(empty), *refuse), "at least 3 angles")
     assert empty.is_dir()  # the user's own folder, not one the command made
