@@ -11,7 +11,17 @@ run does (read, localise, measure the torque, activations by the paper's method)
 - the fit, leave-one-angle-out and leave-one-trial-out cross-validation (R², RMSE in N·m and in %
   of the subject's peak torque, bias) beside the uncalibrated model on the same trials;
 - the hidden strength scales recovered, from the EMG (the study's normalised EMG, whose scale
-  the calibration cannot know) and from the true activations (the EMG on its true scale).
+  the calibration cannot know) and from the true activations (the EMG on its true scale);
+- the parameter set the default (``parameters="auto"``) chose, each parameter's 95 % interval and
+  whether it is identified.
+
+Then the **coverage table** (``--coverage-seeds``): synthetic studies of the ordinary design
+(4 angles x 5 trials, 2 subjects each, short contractions) for several seeds; each subject
+calibrated by default (a) on its true activations (every hidden value known: strength, lengths,
+gains 1, A 0) and (b) on the study's EMG (the hidden lengths are known there too; the strength is
+relative to the EMG normalisation and has no hidden value to compare with); per kind of
+parameter, how many were identified and how many of their 95 % intervals hold the hidden value,
+and the leave-one-angle-out R² of (b).
 
 The raw results are saved as JSON (default ``bench_calibration.json`` next to this script).
 """
@@ -78,6 +88,7 @@ def main(argv=None) -> dict:
     parser.add_argument("--seed", type=int, default=21)
     parser.add_argument("--json", action="store_true", help="print the results as JSON")
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    parser.add_argument("--coverage-seeds", type=int, nargs="*", default=[11, 23, 37, 51, 64, 78])
     args = parser.parse_args(argv)
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
@@ -118,12 +129,19 @@ def main(argv=None) -> dict:
             for kind, groups in hidden.items():
                 for group, value in groups.items():
                     name = f"{kind}:{group}"
+                    if name not in values or name not in true_scale:
+                        continue  # a group the default kept generic (the trials do not load it)
                     recovered[name] = {"hidden": value, "from_emg": round(values[name], 4),
                                        "from_true_activations": round(true_scale[name], 4),
                                        "identified": next(r["identified"] for r in calibration.parameters
                                                           if r["name"] == name)}
             results["subjects"].append({
                 "subject": subject, "n_trials": len(data), "peak_nm": round(data.peak_nm, 2),
+                "parameter_set": calibration.parameter_set, "parameter_set_reason": calibration.parameter_set_reason,
+                "parameters": {r["name"]: {"value": round(r["value"], 4),
+                                           "ci95": [round(r["ci95_low"], 4), round(r["ci95_high"], 4)],
+                                           "identified": r["identified"], "confounded_with": r["confounded_with"]}
+                               for r in calibration.parameters},
                 "calibration_s": {"median": round(float(np.median(times)), 3), "min": round(min(times), 3),
                                   "max": round(max(times), 3)},
                 "nfev": calibration.optimiser["nfev"], "fit": _metrics(calibration.fit),
@@ -133,6 +151,8 @@ def main(argv=None) -> dict:
                 "uncalibrated": _metrics(loao["generic"]), "bounds_hit": calibration.bounds_hit,
                 "recovered": recovered,
             })
+    if args.coverage_seeds:
+        results["coverage"] = coverage(args.coverage_seeds)
     results["finished"] = datetime.now(timezone.utc).isoformat(timespec="seconds")
     args.out.write_text(json.dumps(results, indent=1) + "\n")
     if args.json:
@@ -146,7 +166,73 @@ def main(argv=None) -> dict:
             for name, r in s["recovered"].items():
                 print(f"   {name}: hidden {r['hidden']}, from EMG {r['from_emg']}, from true activations "
                       f"{r['from_true_activations']}{'' if r['identified'] else ' (not identified)'}")
+        for source, table in results.get("coverage", {}).get("by_kind", {}).items():
+            for kind, row in table.items():
+                print(f"coverage ({source}) {kind}: {row['identified']} identified of {row['fitted']}, "
+                      f"{row['covered']} intervals hold the hidden value")
     return results
+
+
+def _hidden(truth, subject, name):
+    kind, _, target = name.partition(":")
+    if kind == "emg_gain":
+        return 1.0
+    if kind == "shape_factor":
+        return 0.0
+    return float(truth["legs"][subject]["parameters"].get(kind, {}).get(target, 1.0))
+
+
+def coverage(seeds) -> dict:
+    """The coverage table (see the module's text)."""
+    from synergysim.calibration import calibrate, calibration_trials, cross_validate
+    from synergysim.model import build_knee_model
+    from synergysim.simulation import write_study
+
+    model = build_knee_model()
+    cases, folds, times = [], [], []
+    for seed in seeds:
+        with tempfile.TemporaryDirectory(prefix="bench-coverage-") as folder:
+            folder = Path(folder) / "study"
+            truth = write_study(folder, subjects=2, angles=(0, 30, 60, 90), trials=5, seed=seed, rest_s=2.0,
+                                trial_s=1.5, with_torque=True)
+            trials, activations = _tables(folder)
+        for subject in sorted(trials["subject"].unique()):
+            data = calibration_trials(activations, trials, subject=subject)
+            for source, trial_data in (("true_activations", _true_scale(data, truth)), ("study_emg", data)):
+                started = time.perf_counter()
+                fitted = calibrate(model, trial_data, opensim_check=False)
+                times.append(time.perf_counter() - started)
+                for row in fitted.parameters:
+                    if source == "study_emg" and row["kind"] not in ("optimal_fiber_length", "tendon_slack_length"):
+                        continue  # relative to the EMG normalisation: no hidden value
+                    hidden = _hidden(truth, subject, row["name"])
+                    cases.append({"seed": seed, "subject": subject, "source": source, "name": row["name"],
+                                  "kind": row["kind"], "hidden": hidden, "value": round(row["value"], 4),
+                                  "ci95": [round(row["ci95_low"], 4), round(row["ci95_high"], 4)],
+                                  "identified": row["identified"], "confounded_with": row["confounded_with"],
+                                  "covered": bool(row["ci95_low"] <= hidden <= row["ci95_high"]),
+                                  "parameter_set": fitted.parameter_set})
+            _, loao = cross_validate(model, data, "leave-one-angle-out")
+            folds.append({"seed": seed, "subject": subject, "r2": round(loao["r2"], 4),
+                          "rmse_pct": round(loao["rmse_pct"], 2)})
+    by_kind: dict = {}
+    for case in cases:
+        row = by_kind.setdefault(case["source"], {}).setdefault(case["kind"], {"fitted": 0, "identified": 0, "covered": 0,
+                                                                               "covered_all": 0})
+        row["fitted"] += 1
+        row["covered_all"] += case["covered"]
+        if case["identified"]:
+            row["identified"] += 1
+            row["covered"] += case["covered"]
+    summary = {}
+    for source, table in by_kind.items():
+        identified = sum(r["identified"] for r in table.values())
+        covered = sum(r["covered"] for r in table.values())
+        summary[source] = {"identified": identified, "covered": covered,
+                           "coverage": round(covered / identified, 3) if identified else None}
+    return {"seeds": list(seeds), "design": "4 angles (0, 30, 60, 90 deg) x 5 trials, 2 subjects per seed",
+            "by_kind": by_kind, "summary": summary, "leave_one_angle_out": folds,
+            "calibration_s_median": round(float(np.median(times)), 3), "cases": cases}
 
 
 if __name__ == "__main__":

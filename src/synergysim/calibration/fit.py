@@ -602,7 +602,9 @@ def calibrate(model, data: CalibrationTrials, *, parameters: str = "auto", stren
             nfev += int(result.nfev)
             residual = problem.predict(result.x) - data.torque_nm
             noise_sd = math.sqrt(float(np.sum(residual ** 2)) / (n - k))
-    x = result.x
+    # a value a rounding error off its bound is on it (A = -1e-17 is the linear limit A = 0)
+    x = np.where(np.abs(result.x - problem.low) <= 1e-9 * (problem.high - problem.low), problem.low, result.x)
+    x = np.where(np.abs(x - problem.high) <= 1e-9 * (problem.high - problem.low), problem.high, x)
     scales, gains_fitted, shape = problem.unpack(x)
     known = data.torque_sd_nm is not None
     intervals = parameter_intervals(problem, x, noise_sd=noise_sd, dof=None if known else n - k)
