@@ -69,7 +69,7 @@ import pandas as pd
 
 from synergysim.calibration.evaluator import LegEvaluator
 from synergysim.calibration.parameters import (
-    AT_BOUND_FRACTION, PRIOR_WIDTH, STRENGTH_RELATIVE_TO, Parameter, activation_from_emg, parameter_set,
+    AT_BOUND_FRACTION, PRIOR_WIDTH, STRENGTH_RELATIVE_TO, Parameter, activation_from_emg, model_channels, parameter_set,
 )
 from synergysim.errors import InputError, check_option
 from synergysim.recording import CANONICAL_MUSCLES
@@ -119,8 +119,9 @@ REFUSING_FLAGS = ("unscaled", "flexion-positive")
 class CalibrationTrials:
     """One subject's calibration trials, as arrays (n trials).
 
-    ``emg`` (n, 7) normalised EMG in CANONICAL_MUSCLES order (0 for a channel not recorded);
-    ``activations`` (n, 7) the study's activations (clipped), which drive the generic model;
+    ``emg`` (n, c) normalised EMG in the model's channel order (CANONICAL_MUSCLES, the knee's seven,
+    by default; 0 for a channel not recorded); ``activations`` (n, c) the study's activations
+    (clipped), which drive the generic model;
     ``angle_deg`` the knee angle of each trial (measured when the recording has an angle channel,
     else the condition's); ``torque_nm`` measured torque (plateau - rest, extension positive);
     ``torque_sd_nm`` (optional) each torque's known uncertainty (standard deviation, N·m), e.g. of a
@@ -165,7 +166,8 @@ class CalibrationTrials:
         return kept
 
 
-def calibration_trials(activations: pd.DataFrame, trials: pd.DataFrame, *, subject: str) -> CalibrationTrials:
+def calibration_trials(activations: pd.DataFrame, trials: pd.DataFrame, *, subject: str,
+                       channels=CANONICAL_MUSCLES) -> CalibrationTrials:
     """A subject's :class:`CalibrationTrials` from the study's long activation table (``recording``,
     ``subject``, ``knee_angle_deg``, ``trial``, ``muscle``, ``feature``, ``reference``,
     ``activation``) and trials table (``recording``, ``trial``, ``measured_torque_nm``,
@@ -196,7 +198,8 @@ def calibration_trials(activations: pd.DataFrame, trials: pd.DataFrame, *, subje
     for (recording, trial), group in part.groupby(["recording", "trial"], sort=True):
         keys.append((recording, int(trial)))
         rows.append(group)
-    emg = np.zeros((len(keys), len(CANONICAL_MUSCLES)))
+    channels = tuple(channels)
+    emg = np.zeros((len(keys), len(channels)))
     acts = np.zeros_like(emg)
     condition = np.empty(len(keys))
     angle = np.empty(len(keys))
@@ -207,9 +210,9 @@ def calibration_trials(activations: pd.DataFrame, trials: pd.DataFrame, *, subje
         condition[i] = float(group["knee_angle_deg"].iloc[0])
         for muscle, feature, reference, activation in zip(group["muscle"], group["feature"], group["reference"],
                                                           group["activation"]):
-            if muscle not in CANONICAL_MUSCLES:
+            if muscle not in channels:
                 continue
-            j = CANONICAL_MUSCLES.index(muscle)
+            j = channels.index(muscle)
             recorded.add(muscle)
             value = float(feature) / float(reference) if np.isfinite(feature) and np.isfinite(reference) and reference > 0 \
                 else float("nan")
@@ -243,7 +246,7 @@ def calibration_trials(activations: pd.DataFrame, trials: pd.DataFrame, *, subje
     data = CalibrationTrials(
         subject=str(subject), recording=[k[0] for k in keys], trial=np.array([k[1] for k in keys], dtype=int),
         condition_angle_deg=condition, angle_deg=angle, emg=emg, activations=acts, torque_nm=torque,
-        channels=tuple(m for m in CANONICAL_MUSCLES if m in recorded), notes=notes)
+        channels=tuple(m for m in channels if m in recorded), notes=notes)
     return data.subset(keep)
 
 
@@ -347,7 +350,8 @@ class _Problem:
         self.unit = max(TORQUE_UNIT_FRACTION * data.peak_nm, 1e-3) if data.torque_sd_nm is None \
             else np.asarray(data.torque_sd_nm, dtype=float)
         self.columns = {m: i for i, m in enumerate(evaluator.muscles)}
-        self.fixed_gains = np.ones(len(CANONICAL_MUSCLES)) if fixed_gains is None else np.asarray(fixed_gains, float)
+        self.channels = model_channels(evaluator.model)
+        self.fixed_gains = np.ones(len(self.channels)) if fixed_gains is None else np.asarray(fixed_gains, float)
         self.fixed_shape = float(fixed_shape)
         self.low = np.array([p.low for p in params])
         self.high = np.array([p.high for p in params])
@@ -366,7 +370,7 @@ class _Problem:
                 for muscle in p.targets:
                     scales[p.kind][self.columns[muscle]] = value
             elif p.kind == "emg_gain":
-                gains[CANONICAL_MUSCLES.index(p.targets[0])] = value
+                gains[self.channels.index(p.targets[0])] = value
             else:
                 shape = value
         return scales, gains, shape
@@ -407,13 +411,14 @@ class ParameterChoice:
 def group_loads(evaluator: LegEvaluator, data: CalibrationTrials, model) -> dict[str, float]:
     """Group -> the largest magnitude (N·m) over the trials of its active torque in the generic
     model, its channels' activations alone (the others at rest)."""
-    from synergysim.calibration.parameters import MUSCLE_GROUPS, muscle_groups
+    from synergysim.calibration.parameters import group_channels, muscle_groups
 
     rows = evaluator.index(data.angle_deg)
     generic = evaluator.parameters()
+    by_channel = group_channels(model)
     loads = {}
     for group in muscle_groups(model):
-        mask = np.array([c in MUSCLE_GROUPS[group] for c in CANONICAL_MUSCLES], dtype=float)
+        mask = np.array([c in by_channel[group] for c in model_channels(model)], dtype=float)
         torque = evaluator.active_torque(rows, data.activations * mask, generic)
         loads[group] = float(np.max(np.abs(torque))) if len(torque) else 0.0
     return loads
@@ -426,9 +431,13 @@ def choose_parameters(model, data: CalibrationTrials, *, parameters: str = "auto
     "auto" or a key of :data:`PARAMETER_SETS`; ``richest`` caps "auto" (the cross-validation folds
     fit no richer a set than the whole subject's). InputError naming the subject, the options and
     the ``[calibration]`` keys when the trials cannot support what is asked."""
-    from synergysim.calibration.parameters import MUSCLE_GROUPS, muscle_groups
+    from synergysim.calibration.parameters import group_channels, muscle_groups
 
     check_option("parameters", parameters, PARAMETER_CHOICES)
+    if data.emg.shape[1] != len(model_channels(model)):
+        raise InputError(data.subject, f"the trials have {data.emg.shape[1]} EMG columns, the model's task "
+                                       f"{len(model_channels(model))} channels ({', '.join(model_channels(model))}): "
+                                       "build the trials with calibration_trials(..., channels=model.channels)")
     usable = len(data)
     if usable < MIN_TRIALS:
         raise InputError(data.subject, f"{usable} usable trial(s) with a measured torque; the calibration needs at least "
@@ -439,7 +448,7 @@ def choose_parameters(model, data: CalibrationTrials, *, parameters: str = "auto
     kept: dict[str, str] = {}
     if groups is not None:
         for name in groups:
-            check_option("groups", name, tuple(MUSCLE_GROUPS))
+            check_option("groups", name, tuple(group_channels(model)))
         chosen = tuple(g for g in available if g in groups)
         if not chosen:
             raise InputError("[calibration] groups", f"none of {', '.join(groups)} is among the model's groups "
@@ -765,11 +774,9 @@ def opensim_torques(model, calibration: Calibration, data: CalibrationTrials, *,
     """Build the calibrated leg in OpenSim, recompute each trial's torque there (static
     equilibrium, trial activations minus rest) and make it the calibration's prediction and fit.
     Returns OpenSim's torques (N·m)."""
-    from synergysim.model.calibrated import scaled_knee_model
-
     with tempfile.TemporaryDirectory(prefix="synergysim-calibration-") as folder:
         path = Path(osim_path) if osim_path is not None else Path(folder) / f"{_safe(data.subject)}.osim"
-        calibrated = scaled_knee_model(model, calibration.muscle_scales, path)
+        calibrated = calibrated_model(model, calibration.muscle_scales, path)
         torques = active_torques(calibrated, data.angle_deg, calibration.activations(data.emg))
     fast = calibration.predictions["fast_nm"].to_numpy()
     calibration.predictions["predicted_nm"] = torques
@@ -779,6 +786,26 @@ def opensim_torques(model, calibration: Calibration, data: CalibrationTrials, *,
         calibration.model = calibrated
         calibration.osim_path = path
     return torques
+
+
+def calibrated_model(model, muscle_scales: dict, path):
+    """The calibrated ``.osim`` of ``model`` (:func:`synergysim.model.scaled_knee_model`) loaded
+    back on ``model``'s task: the knee's as it is; another task's (its joint, direction and
+    channels, the held hip and ankle angles) reloaded with :func:`synergysim.model.load_model`."""
+    from synergysim.calibration.parameters import is_knee_extension
+    from synergysim.model import load_model
+    from synergysim.model.calibrated import scaled_knee_model
+    from synergysim.task import JOINTS
+
+    scaled = scaled_knee_model(model, muscle_scales, path)
+    if is_knee_extension(model) and model_channels(model) == CANONICAL_MUSCLES:
+        return scaled
+    # scaled_knee_model reloads on the knee's task; until it keeps the model's own (issue 17), here
+    task = model.task
+    return load_model(path, knee_coordinate=model.knee_coordinate if task.is_knee else None,
+                      joint=task.joint if task.joint in JOINTS else model.knee_coordinate, task=task.positive,
+                      channels=task.channels, hip_flexion_deg=model.hip_flexion_deg, ankle_deg=model.ankle_deg,
+                      muscle_map=model._recipe[2].get("muscle_map"))
 
 
 def active_torques(model, angles_deg, activations) -> np.ndarray:
@@ -792,7 +819,7 @@ def active_torques(model, angles_deg, activations) -> np.ndarray:
         key = round(float(angle), 9)
         if key not in rest:
             rest[key] = isometric_knee_torque(model, angle, {}, include_gravity=False).knee_torque_nm
-        active = isometric_knee_torque(model, angle, dict(zip(CANONICAL_MUSCLES, np.asarray(activations[i]).tolist())),
+        active = isometric_knee_torque(model, angle, dict(zip(model_channels(model), np.asarray(activations[i]).tolist())),
                                        include_gravity=False).knee_torque_nm
         torques[i] = active - rest[key]
     return torques
@@ -805,5 +832,5 @@ def _safe(text: str) -> str:
 __all__ = ["CI_LEVEL", "CONFOUNDED_R", "Calibration", "CalibrationTrials", "EXCLUDING_FLAGS", "GROUP_LOAD_FRACTION",
            "IDENTIFIED_HALF_WIDTH", "MIN_ANGLES_FOR_LENGTHS", "MIN_TRIALS", "PARAMETER_CHOICES", "PARAMETER_SETS",
            "ParameterChoice", "REFUSING_FLAGS", "TORQUE_UNIT_FRACTION", "TRIALS_PER_PARAMETER", "active_torques",
-           "calibrate", "calibration_trials", "check_identifiable", "choose_parameters", "fit_metrics",
+           "calibrate", "calibrated_model", "calibration_trials", "check_identifiable", "choose_parameters", "fit_metrics",
            "generic_prediction", "group_loads", "opensim_torques", "parameter_entry", "parameter_intervals"]

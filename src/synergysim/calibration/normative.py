@@ -106,6 +106,11 @@ def calibrate_normative(model, body_mass_kg: float, *, sex: str = "male", subjec
     The returned :class:`Calibration` has EMG gains 1 and shape factor 0 (the study's activations
     drive it as they are); its ``fit`` is on the three normative values (OpenSim's torques).
     """
+    from synergysim.calibration.parameters import is_knee_extension
+
+    if not is_knee_extension(model):
+        raise InputError("normative", f"the normative values (Šarabon et al. 2021) are the knee extension's, not the "
+                                      f"{model.task.joint}'s {model.task.positive}")
     data = normative_trials(body_mass_kg, sex=sex, subject=subject)
     calibration = calibrate(model, data, groups=("quadriceps",), parameters="strength+lengths", osim_path=osim_path)
     calibration.notes.insert(0, f"calibrated to normative maximal knee-extension torques (Šarabon et al. 2021, "

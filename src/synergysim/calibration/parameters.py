@@ -10,8 +10,14 @@ Per subject (Lloyd & Besier 2003; Pizzolato et al. 2015, CEINMS):
   activation before clipping), and the non-linear shape factor A of Lloyd & Besier (2003):
   ``a = (exp(A u) - 1) / (exp(A) - 1)`` with ``u = min(gain * e, 1)`` (A -> 0 is linear).
 
+On another task than the knee extension (issue 17: the elbow, the ankle, a knee flexion task) the
+groups are by function (:func:`group_channels`): ``agonists``, the task's channels that act in its
+direction (e.g. MG and LG for the ankle's plantarflexion), and ``antagonists``, those acting
+against it (TA); the reference channel of the agonists is the task's (the paper's reference
+muscle, e.g. MG).
+
 A model muscle belongs to a group when every channel that drives it (its muscle-map rule) is one
-of the group's channels and it crosses the knee; muscles no channel drives, or that do not cross
+of the group's channels and it crosses the knee (the task's joint); muscles no channel drives, or that do not cross
 the knee (TA), keep their parameters. On the built-in knee (gait2392's whole knee) the heads no
 electrode reaches join their synergists' group through the default rule: quadriceps = rect_fem,
 vas_lat, vas_med and vas_int (mean(VL, VM)); hamstrings = semiten, semimem (ST), bifemlh and
@@ -136,7 +142,8 @@ def activation_from_emg(emg, gains, shape_factor: float) -> np.ndarray:
     """Activations from normalised EMG: ``a = (exp(A u) - 1) / (exp(A) - 1)``, ``u = clip(gain e, 0, 1)``.
 
     Lloyd & Besier (2003), Eq. 3 (their ``u`` the neural activation, here the isometric plateau).
-    ``emg`` (..., 7) and ``gains`` (7,) in CANONICAL_MUSCLES order; A in [-3, 0] (0: ``a = u``).
+    ``emg`` (..., n) and ``gains`` (n,) in the model's channel order (the knee's seven,
+    CANONICAL_MUSCLES, by default); A in [-3, 0] (0: ``a = u``).
     """
     u = np.clip(np.asarray(emg, dtype=float) * np.asarray(gains, dtype=float), 0.0, 1.0)
     a = float(shape_factor)
@@ -145,11 +152,36 @@ def activation_from_emg(emg, gains, shape_factor: float) -> np.ndarray:
     return np.expm1(a * u) / np.expm1(a)
 
 
+def is_knee_extension(model) -> bool:
+    """Whether the model's task is the knee extension (the knee's named groups, the normative curve)."""
+    task = getattr(model, "task", None)
+    return task is None or (task.is_knee and task.positive == "extension")
+
+
+def group_channels(model) -> dict[str, tuple[str, ...]]:
+    """Group -> the channels whose muscles form it: on the knee extension :data:`MUSCLE_GROUPS`;
+    on another task (issue 17) the groups by function, ``agonists`` (the channels acting in the
+    task's direction) and ``antagonists`` (those acting against it), of the model's channels
+    (:func:`synergysim.task.agonist_sets`)."""
+    if is_knee_extension(model):
+        return dict(MUSCLE_GROUPS)
+    from synergysim.task import agonist_sets
+
+    agonists, antagonists = agonist_sets(model.task)
+    out = {"agonists": tuple(agonists), "antagonists": tuple(antagonists)}
+    return {group: channels for group, channels in out.items() if channels}
+
+
+def model_channels(model) -> tuple[str, ...]:
+    """The model's channels, the columns of the calibration's EMG arrays (the knee's seven by default)."""
+    return tuple(getattr(model, "channels", CANONICAL_MUSCLES) or CANONICAL_MUSCLES)
+
+
 def muscle_groups(model) -> dict[str, tuple[str, ...]]:
-    """Group -> the model's muscles in it (driven only by the group's channels, crossing the knee)."""
+    """Group -> the model's muscles in it (driven only by the group's channels, crossing the joint)."""
     crossing = set(model.knee_muscles())
     out = {}
-    for group, channels in MUSCLE_GROUPS.items():
+    for group, channels in group_channels(model).items():
         members = tuple(m for m, rule in model.muscle_map.rules.items()
                         if rule and set(rule) <= set(channels) and m in crossing)
         if members:
@@ -180,7 +212,7 @@ def parameter_set(model, *, strength: str = "groups", lengths: str = "groups", f
     channels : sequence of str, optional
         The channels recorded (gains only for those that drive a calibrated muscle).
     groups : sequence of str, optional
-        Calibrate only these groups of :data:`MUSCLE_GROUPS` (default: every group the model has).
+        Calibrate only these groups (:func:`group_channels`; default: every group the model has).
     """
     check_option("strength", strength, GROUPINGS)
     check_option("lengths", lengths, GROUPINGS)
@@ -188,13 +220,14 @@ def parameter_set(model, *, strength: str = "groups", lengths: str = "groups", f
     fit_shape = fit_emg if fit_shape is None else fit_shape
     wanted = groups
     groups = muscle_groups(model)
+    by_channel = group_channels(model)
     if wanted is not None:
         for name in wanted:
-            check_option("groups", name, tuple(MUSCLE_GROUPS))
+            check_option("groups", name, tuple(by_channel))
         groups = {name: members for name, members in groups.items() if name in wanted}
     if not groups:
-        raise InputError(model.source, "no knee muscle of the model is driven by the EMG channels "
-                                       f"({', '.join(c for g in MUSCLE_GROUPS.values() for c in g)})")
+        raise InputError(model.source, f"no muscle crossing the {getattr(model, 'joint', 'knee')} is driven by the "
+                                       f"EMG channels ({', '.join(c for g in by_channel.values() for c in g)})")
     params: list[Parameter] = []
 
     def add(kind, grouping):
@@ -211,12 +244,14 @@ def parameter_set(model, *, strength: str = "groups", lengths: str = "groups", f
     if fit_lengths:
         add("optimal_fiber_length", lengths)
         add("tendon_slack_length", lengths)
-    recorded = set(CANONICAL_MUSCLES if channels is None else channels)
+    order = model_channels(model)
+    recorded = set(order if channels is None else channels)
     if fit_emg:
         driving = {c for members in groups.values() for m in members for c in model.muscle_map.rules[m]}
-        references = {reference_channel(group, recorded) for group in groups} if gains == "relative" else set()
+        references = ({reference_channel(group, recorded, model=model) for group in groups} if gains == "relative"
+                      else set())
         low, high, _ = BOUNDS["emg_gain"]
-        for channel in CANONICAL_MUSCLES:
+        for channel in order:
             if channel in driving and channel in recorded and channel not in references:
                 params.append(Parameter(f"emg_gain:{channel}", "emg_gain", (channel,), low, high))
     if fit_shape:
@@ -225,16 +260,25 @@ def parameter_set(model, *, strength: str = "groups", lengths: str = "groups", f
     return params
 
 
-def reference_channel(group: str, recorded=None) -> str | None:
-    """The channel of ``group`` whose gain relative gains keep at 1 (:data:`REFERENCE_CHANNELS`, or
-    the group's first recorded channel when that one is not recorded; None when none is)."""
+def reference_channel(group: str, recorded=None, *, model=None) -> str | None:
+    """The channel of ``group`` whose gain relative gains keep at 1: on the knee extension
+    :data:`REFERENCE_CHANNELS`; on another task the task's reference channel when it is in the
+    group; else the group's first recorded channel (None when none is)."""
+    channels = MUSCLE_GROUPS if model is None else group_channels(model)
     recorded = set(CANONICAL_MUSCLES if recorded is None else recorded)
-    preferred = REFERENCE_CHANNELS.get(group)
+    if model is None or is_knee_extension(model):
+        preferred = REFERENCE_CHANNELS.get(group)
+    else:
+        preferred = model.task.reference_channel if model.task.reference_channel in channels[group] else None
     if preferred in recorded:
         return preferred
-    return next((c for c in MUSCLE_GROUPS[group] if c in recorded), None)
+    return next((c for c in channels[group] if c in recorded), None)
 
 
-__all__ = ["AT_BOUND_FRACTION", "BOUNDS", "GAIN_MODES", "GENERIC", "GROUPINGS", "MUSCLE_GROUPS", "PRIOR_WIDTH",
-           "Parameter", "REFERENCE_CHANNELS", "STRENGTH_RELATIVE_TO", "activation_from_emg", "muscle_groups",
-           "parameter_set", "reference_channel"]
+#: The names of the groups by function (another task than the knee extension).
+FUNCTIONAL_GROUPS = ("agonists", "antagonists")
+
+__all__ = ["AT_BOUND_FRACTION", "BOUNDS", "FUNCTIONAL_GROUPS", "GAIN_MODES", "GENERIC", "GROUPINGS", "MUSCLE_GROUPS",
+           "PRIOR_WIDTH", "Parameter", "REFERENCE_CHANNELS", "STRENGTH_RELATIVE_TO", "activation_from_emg",
+           "group_channels", "is_knee_extension", "model_channels", "muscle_groups", "parameter_set",
+           "reference_channel"]

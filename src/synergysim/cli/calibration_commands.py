@@ -17,7 +17,7 @@ from synergysim.errors import InputError
 #: Library parameters and config options -> the command-line option, so an error names what the user typed.
 _OPTION_NAMES = {"cv": "--cv", "body_mass_kg": "--body-mass", "[calibration] body_mass_kg": "--body-mass",
                  "sex": "--sex", "torque_nm_per_unit": "--torque-scale", "[model] joint": "--joint",
-                 "parameters": "--parameters"}
+                 "parameters": "--parameters", "[calibration] normative": "--normative"}
 CV_CHOICES = ("leave-one-angle-out", "leave-one-trial-out", "none")
 #: ``--parameters`` (the calibration's sets; :data:`synergysim.calibration.fit.PARAMETER_CHOICES`,
 #: written out so ``synergysim --help`` imports nothing heavy; a test holds them equal).
@@ -79,8 +79,8 @@ def remove_if_empty(folders: list[Path]) -> None:
               help="N·m per unit of a torque channel whose file gives no unit (negative for a flexion-positive channel).")
 @click.option("--config", "config_path", type=click.Path(path_type=Path), default=None,
               help="TOML file with the parameters of every stage ([calibration], [reading], [activations], [model] ...).")
-@click.option("--joint", default=None, help="The task's joint ([model] joint); the calibration is the knee "
-                                            "extension's for now, another joint is refused.")
+@click.option("--joint", default=None, help="The task's joint ([model] joint); on another joint than the knee "
+                                            "the groups are by function (agonists, antagonists) and --normative is refused.")
 @click.option("--parameters", "parameter_set", type=click.Choice(PARAMETER_CHOICES), default=None,
               help="The parameters fitted ([calibration] parameters): auto (default: the richest set the trials "
                    "support) or a set.")

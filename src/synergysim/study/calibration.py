@@ -29,7 +29,6 @@ import numpy as np
 import pandas as pd
 
 from synergysim.errors import InputError
-from synergysim.recording import CANONICAL_MUSCLES
 
 #: The ``[calibration]`` section's own options (see :mod:`synergysim.study.config`).
 CALIBRATION_DEFAULTS = {
@@ -57,9 +56,9 @@ def has_torque(trials: pd.DataFrame) -> bool:
 
 def calibration_mode(options: dict, trials: pd.DataFrame, *, task=None) -> str:
     """``"off"``, ``"dynamometer"`` or ``"normative"`` for a ``[calibration]`` section and trials
-    table. The calibration (its muscle groups, the normative curve of Šarabon et al. 2021) is the
-    knee extension's: for another ``task`` (:class:`synergysim.task.Task`) ``"auto"`` is off, and
-    ``"on"`` or ``normative`` an InputError."""
+    table. On another ``task`` than the knee extension (:class:`synergysim.task.Task`) the
+    calibration's groups are by function (agonists, antagonists); the normative curve (Šarabon et
+    al. 2021) is the knee extension's, so ``normative`` there is an InputError."""
     enabled = options.get("enabled", "auto")
     fit_options(options)  # a bad group name is refused before anything is read
     if enabled not in ENABLED_CHOICES:
@@ -67,11 +66,7 @@ def calibration_mode(options: dict, trials: pd.DataFrame, *, task=None) -> str:
                                                   f"but got {enabled!r} instead")
     if enabled == "off":
         return "off"
-    if task is not None and not (task.is_knee and task.positive == "extension"):
-        if enabled == "on" or options.get("normative"):
-            raise InputError("[calibration] enabled", f"the calibration is the knee extension's for now (its muscle "
-                                                      f"groups and normative curve), not the {task.joint}'s {task.positive}")
-        return "off"
+    check_normative_task(options, task)
     if options.get("normative"):
         return "normative"
     if has_torque(trials):
@@ -82,6 +77,15 @@ def calibration_mode(options: dict, trials: pd.DataFrame, *, task=None) -> str:
         raise InputError("[calibration] enabled", "calibration is on but no recording has a dynamometer torque in N·m"
                                                   f"{said}; or set normative = true")
     return "off"
+
+
+def check_normative_task(options: dict, task) -> None:
+    """InputError naming ``[calibration] normative`` when it is asked for on another task than the
+    knee extension (the normative values of Šarabon et al. 2021 are the knee extension's)."""
+    if options.get("normative") and task is not None and not (task.is_knee and task.positive == "extension"):
+        raise InputError("[calibration] normative", f"the normative values (Šarabon et al. 2021) are the knee "
+                                                    f"extension's, not the {task.joint}'s {task.positive}: calibrate "
+                                                    "against a dynamometer, or set normative = false")
 
 
 def body_mass(options: dict, subject: str, model_options: dict | None = None) -> float:
@@ -111,17 +115,19 @@ def fit_options(options: dict) -> dict:
     """The keyword arguments of :func:`synergysim.calibration.calibrate` from a ``[calibration]``
     section (``parameters``, ``gains``, ``groups``, ``strength``, ``lengths``, ``fit_emg``); an
     unknown group is an InputError naming ``[calibration] groups``."""
-    from synergysim.calibration.parameters import MUSCLE_GROUPS
+    from synergysim.calibration.parameters import FUNCTIONAL_GROUPS, MUSCLE_GROUPS
 
     groups = options.get("groups", "auto")
     if groups == "auto" or groups is None:
         groups = None
     else:
         groups = [groups] if isinstance(groups, str) else list(groups)
-        unknown = [g for g in groups if g not in MUSCLE_GROUPS]
+        names = (*MUSCLE_GROUPS, *FUNCTIONAL_GROUPS)
+        unknown = [g for g in groups if g not in names]
         if unknown or not groups:
-            raise InputError("[calibration] groups", f"allowed values are \"auto\" or a list of "
-                                                     f"{', '.join(map(repr, MUSCLE_GROUPS))}, but got {options.get('groups')!r}")
+            raise InputError("[calibration] groups", f"allowed values are \"auto\" or a list of {', '.join(map(repr, names))} "
+                                                     f"(the knee extension's groups, or another task's by function), but "
+                                                     f"got {options.get('groups')!r}")
     return {"parameters": options.get("parameters", "auto"), "gains": options.get("gains", "relative"), "groups": groups,
             "strength": options.get("strength", "groups"), "lengths": options.get("lengths", "groups"),
             "fit_emg": bool(options.get("fit_emg", True))}
@@ -168,10 +174,12 @@ def calibrate_subjects(activations: pd.DataFrame, trials: pd.DataFrame, model, o
     """
     from synergysim.calibration import calibrate, calibration_trials, cross_validate
     from synergysim.calibration.normative import calibrate_normative
+    from synergysim.calibration.parameters import model_channels
 
     subjects = sorted(activations["subject"].dropna().astype(str).unique())
     out = {"mode": mode, "subjects": {}, "parameters": [], "fit": [], "predictions": [], "failures": {}}
     fitting = fit_options(options)
+    channels = model_channels(model)
     cv = options.get("cv", "none")
     normative_cache: dict = {}
     with tempfile.TemporaryDirectory(prefix="synergysim-calibrate-") as folder:
@@ -193,7 +201,7 @@ def calibrate_subjects(activations: pd.DataFrame, trials: pd.DataFrame, model, o
                     cv_metrics = None
                 else:
                     label = _model_label(mode)
-                    data = calibration_trials(activations, trials, subject=subject)
+                    data = calibration_trials(activations, trials, subject=subject, channels=channels)
                     calibration = calibrate(model, data, osim_path=path, **fitting)
                     predictions = calibration.predictions.assign(held_out="")
                     cv_metrics = None
@@ -216,7 +224,7 @@ def calibrate_subjects(activations: pd.DataFrame, trials: pd.DataFrame, model, o
                     progress.warn(f"subject {subject} not calibrated: {out['failures'][subject]}")
                 continue
             osim = Path(calibration.osim_path).read_bytes()
-            gains = dict(zip(CANONICAL_MUSCLES, (float(g) for g in calibration.gains)))
+            gains = dict(zip(channels, (float(g) for g in calibration.gains)))
             fit = calibration.fit
             out["subjects"][subject] = {"model": label, "osim": osim, "gains": gains,
                                         "shape_factor": float(calibration.shape_factor), "notes": calibration.notes,
@@ -348,9 +356,7 @@ def calibrate_study(path, config=None, *, out, cv: str | None = None, normative:
     if changes:
         config = merge_config(config, {"calibration": changes}, source="options")
     task = stages.study_task(config["model"])
-    if not (task.is_knee and task.positive == "extension"):
-        raise InputError("[model] joint", f"the calibration is the knee extension's for now (its muscle groups and "
-                                          f"normative curve), not the {task.joint}'s {task.positive}")
+    check_normative_task(config["calibration"], task)  # refused before anything is read
     root = Path(path)
     if not root.is_dir():
         raise InputError(root, "the study folder does not exist" if not root.exists() else "the study must be a folder")
@@ -403,5 +409,5 @@ def calibrate_study(path, config=None, *, out, cv: str | None = None, normative:
 
 
 __all__ = ["CALIBRATION_DEFAULTS", "CALIBRATION_TABLES", "ENABLED_CHOICES", "body_mass", "calibrate_study",
-           "calibrate_subjects", "fit_options",
+           "calibrate_subjects", "check_normative_task", "fit_options",
            "calibrated_activations", "calibration_mode", "has_torque", "json_document", "tables"]
