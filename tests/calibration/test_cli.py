@@ -175,3 +175,19 @@ def test_a_refused_calibrate_leaves_no_empty_out_it_created(small_torque_study, 
     empty.mkdir()
     _one_line_error(_run("calibrate", study, "--out", str(empty), *refuse), "at least 3 angles")
     assert empty.is_dir()  # the user's own folder, not one the command made
+
+
+def test_another_joint_is_calibrated_against_a_dynamometer_only(tmp_path):
+    """Issue 17: ``calibrate --joint ankle`` is no longer refused for the joint; a study without a
+    torque has nothing to calibrate against (and no normative values are offered), and
+    ``--normative`` on the ankle is exit 2 naming the option."""
+    study = tmp_path / "ankle"
+    made = _run("simulate-study", "--out", str(study), "--joint", "ankle", "--channels", "MG,LG,TA", "--subjects", "1",
+                "--angles=-30,10", "--trials", "2", "--seed", "5", "--rest", "2.0")
+    assert made.returncode == 0, made.stderr
+    line = _one_line_error(_run("calibrate", str(study), "--out", str(tmp_path / "out"), "--joint", "ankle"),
+                           "nothing to calibrate against", "no normative values")
+    assert "--joint" not in line.split(":")[1]  # not refused for the joint
+    _one_line_error(_run("calibrate", str(study), "--out", str(tmp_path / "out"), "--joint", "ankle", "--normative"),
+                    "--normative", "knee extension's, not the ankle's plantarflexion")
+    assert not (tmp_path / "out").exists()

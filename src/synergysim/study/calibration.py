@@ -391,7 +391,9 @@ def calibrate_study(path, config=None, *, out, cv: str | None = None, normative:
         units = sorted(set(trials.get("measured_torque_unit", pd.Series(dtype=str)).dropna().astype(str)))
         said = (f"its torque channels are {', '.join(units)} (give --torque-scale N·m per unit)" if units else
                 "no recording has a torque channel (a Torque column, or a channel mapped to torque)")
-        raise InputError(root, f"nothing to calibrate against: {said}; or calibrate to normative values (--normative)")
+        normative = "; or calibrate to normative values (--normative)" if task.is_knee and task.positive == "extension" \
+            else f" (the {task.joint}'s {task.positive} has no normative values to calibrate to)"
+        raise InputError(root, f"nothing to calibrate against: {said}{normative}")
     model = stages.knee_model(config["model"])
     result = calibrate_subjects(activations["table"], trials, model, options, mode=mode, strict=True,
                                 progress=progress, osim_folder="", model_options=config["model"])
