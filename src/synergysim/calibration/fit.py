@@ -519,17 +519,6 @@ def choose_parameters(model, data: CalibrationTrials, *, parameters: str = "auto
     raise AssertionError("the ladder ends with 'strength', which is always chosen")
 
 
-def check_identifiable(data: CalibrationTrials, params: list[Parameter], *, fit_lengths: bool = True) -> None:
-    """InputError naming the subject when its trials are too few for the parameters."""
-    usable = len(data)
-    if usable < MIN_TRIALS:
-        raise InputError(data.subject, f"{usable} usable trial(s) with a measured torque; the calibration needs at least "
-                                       f"{MIN_TRIALS}")
-    if usable < len(params):
-        raise InputError(data.subject, f"{usable} usable trials for {len(params)} parameters; record more trials, or set "
-                                       "[calibration] parameters = \"auto\"")
-
-
 def calibrate(model, data: CalibrationTrials, *, parameters: str = "auto", strength: str = "groups",
               lengths: str = "groups", fit_lengths: bool = True, fit_emg: bool = True, gains: str = "relative",
               groups=None, opensim_check: bool = True, osim_path=None, evaluator: LegEvaluator | None = None,
@@ -832,5 +821,5 @@ def _safe(text: str) -> str:
 __all__ = ["CI_LEVEL", "CONFOUNDED_R", "Calibration", "CalibrationTrials", "EXCLUDING_FLAGS", "GROUP_LOAD_FRACTION",
            "IDENTIFIED_HALF_WIDTH", "MIN_ANGLES_FOR_LENGTHS", "MIN_TRIALS", "PARAMETER_CHOICES", "PARAMETER_SETS",
            "ParameterChoice", "REFUSING_FLAGS", "TORQUE_UNIT_FRACTION", "TRIALS_PER_PARAMETER", "active_torques",
-           "calibrate", "calibrated_model", "calibration_trials", "check_identifiable", "choose_parameters", "fit_metrics",
+           "calibrate", "calibrated_model", "calibration_trials", "choose_parameters", "fit_metrics",
            "generic_prediction", "group_loads", "opensim_torques", "parameter_entry", "parameter_intervals"]
