@@ -6,7 +6,9 @@
 - ``leave-one-trial-out``: one fold per trial.
 
 Each fold is a fresh calibration (same options, started from the generic model like the full one,
-so nothing of the held-out trials leaks into it), and the held-out trials' torques are computed by
+so nothing of the held-out trials leaks into it; with ``parameters="auto"`` each fold chooses its
+own set from its trials, never a richer one than the whole subject's), and the held-out trials'
+torques are computed by
 OpenSim on that fold's calibrated leg. Beside them, the uncalibrated generic model's torques of the
 same trials (from the study's activations) show what the calibration gains.
 """
@@ -20,7 +22,9 @@ import numpy as np
 import pandas as pd
 
 from synergysim.calibration.evaluator import LegEvaluator
-from synergysim.calibration.fit import CalibrationTrials, active_torques, calibrate, fit_metrics, generic_prediction
+from synergysim.calibration.fit import (
+    CalibrationTrials, active_torques, calibrate, calibrated_model, choose_parameters, fit_metrics, generic_prediction,
+)
 from synergysim.errors import InputError, check_option
 
 CV_SCHEMES = ("leave-one-angle-out", "leave-one-trial-out", "none")
@@ -54,8 +58,8 @@ def cross_validate(model, data: CalibrationTrials, scheme: str, *, evaluator: Le
     data : CalibrationTrials
     scheme : {"leave-one-angle-out", "leave-one-trial-out", "none"}
     **options
-        Passed to :func:`synergysim.calibration.fit.calibrate` (``strength``, ``lengths``,
-        ``fit_lengths``, ``fit_emg``).
+        Passed to :func:`synergysim.calibration.fit.calibrate` (``parameters``, ``strength``,
+        ``lengths``, ``fit_lengths``, ``fit_emg``, ``gains``, ``groups``).
 
     Returns
     -------
@@ -67,12 +71,16 @@ def cross_validate(model, data: CalibrationTrials, scheme: str, *, evaluator: Le
         ``{"r2", "rmse_nm", "rmse_pct", "bias_nm", "n", "generic": {same}, "scheme", "folds"}``
         (RMSE in % of the subject's peak measured torque).
     """
-    from synergysim.model.calibrated import scaled_knee_model
-
     masks = folds(data, scheme)
     if not masks:
         return pd.DataFrame(), {"scheme": scheme, "folds": 0}
     evaluator = evaluator or LegEvaluator(model, data.angle_deg)
+    if options.get("parameters", "auto") == "auto" and "richest" not in options:
+        choice_options = {k: v for k, v in options.items() if k in (
+            "parameters", "strength", "lengths", "fit_lengths", "fit_emg", "gains", "groups")}
+        whole = choose_parameters(model, data, evaluator=evaluator, **choice_options)
+        # the folds calibrate the same groups as the whole subject, with no richer a set
+        options = {**options, "richest": whole.name, "groups": whole.groups}
     predicted = np.full(len(data), np.nan)
     held = [""] * len(data)
     with tempfile.TemporaryDirectory(prefix="synergysim-cv-") as folder:
@@ -84,7 +92,7 @@ def cross_validate(model, data: CalibrationTrials, scheme: str, *, evaluator: Le
             except InputError as error:
                 name = _fold_name(scheme, testing)
                 raise InputError(data.subject, f"cross-validation fold without {name}: {error.reason}") from None
-            leg = scaled_knee_model(model, fold.muscle_scales, Path(folder) / f"fold{k}.osim")
+            leg = calibrated_model(model, fold.muscle_scales, Path(folder) / f"fold{k}.osim")
             predicted[mask] = active_torques(leg, testing.angle_deg, fold.activations(testing.emg))
             for i in np.flatnonzero(mask):
                 held[i] = _fold_name(scheme, testing)

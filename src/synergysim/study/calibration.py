@@ -29,21 +29,22 @@ import numpy as np
 import pandas as pd
 
 from synergysim.errors import InputError
-from synergysim.recording import CANONICAL_MUSCLES
 
 #: The ``[calibration]`` section's own options (see :mod:`synergysim.study.config`).
 CALIBRATION_DEFAULTS = {
     "enabled": "auto", "cv": "leave-one-angle-out", "normative": False, "body_mass_kg": None, "sex": "male",
-    "strength": "groups", "lengths": "groups", "fit_emg": True,
+    "strength": "groups", "lengths": "groups", "fit_emg": True, "parameters": "auto", "gains": "relative",
+    "groups": "auto",
 }
 ENABLED_CHOICES = ("auto", "on", "off")
 #: Tables a calibrated run adds.
 CALIBRATION_TABLES = ("calibration_parameters", "calibration_fit", "calibration_predictions")
-PARAMETER_COLUMNS = ["subject", "model", "name", "kind", "targets", "value", "generic", "low", "high", "at_bound", "sd",
-                     "identified", "source"]
-FIT_COLUMNS = ["subject", "model", "n_trials", "peak_nm", "r2", "rmse_nm", "rmse_pct", "bias_nm", "cv", "cv_r2",
-               "cv_rmse_nm", "cv_rmse_pct", "cv_bias_nm", "generic_r2", "generic_rmse_nm", "generic_rmse_pct",
-               "generic_bias_nm", "bounds_hit", "seconds", "evaluator_max_difference_nm", "osim"]
+PARAMETER_COLUMNS = ["subject", "model", "name", "kind", "targets", "value", "ci95_low", "ci95_high", "sd", "identified",
+                     "bound_hit", "at_bound", "confounded_with", "relative_to", "generic", "low", "high", "source"]
+FIT_COLUMNS = ["subject", "model", "parameter_set", "parameter_set_reason", "n_trials", "peak_nm", "r2", "rmse_nm",
+               "rmse_pct", "bias_nm", "noise_sd_nm", "cv", "cv_r2", "cv_rmse_nm", "cv_rmse_pct", "cv_bias_nm", "generic_r2",
+               "generic_rmse_nm", "generic_rmse_pct", "generic_bias_nm", "bounds_hit", "confounded", "seconds",
+               "evaluator_max_difference_nm", "osim"]
 PREDICTION_COLUMNS = ["recording", "subject", "knee_angle_deg", "angle_deg", "trial", "measured_nm", "predicted_nm",
                       "generic_nm", "fold", "held_out"]
 
@@ -55,20 +56,17 @@ def has_torque(trials: pd.DataFrame) -> bool:
 
 def calibration_mode(options: dict, trials: pd.DataFrame, *, task=None) -> str:
     """``"off"``, ``"dynamometer"`` or ``"normative"`` for a ``[calibration]`` section and trials
-    table. The calibration (its muscle groups, the normative curve of Šarabon et al. 2021) is the
-    knee extension's: for another ``task`` (:class:`synergysim.task.Task`) ``"auto"`` is off, and
-    ``"on"`` or ``normative`` an InputError."""
+    table. On another ``task`` than the knee extension (:class:`synergysim.task.Task`) the
+    calibration's groups are by function (agonists, antagonists); the normative curve (Šarabon et
+    al. 2021) is the knee extension's, so ``normative`` there is an InputError."""
     enabled = options.get("enabled", "auto")
+    fit_options(options)  # a bad group name is refused before anything is read
     if enabled not in ENABLED_CHOICES:
         raise InputError("[calibration] enabled", f"allowed values are {', '.join(map(repr, ENABLED_CHOICES))}, "
                                                   f"but got {enabled!r} instead")
     if enabled == "off":
         return "off"
-    if task is not None and not (task.is_knee and task.positive == "extension"):
-        if enabled == "on" or options.get("normative"):
-            raise InputError("[calibration] enabled", f"the calibration is the knee extension's for now (its muscle "
-                                                      f"groups and normative curve), not the {task.joint}'s {task.positive}")
-        return "off"
+    check_normative_task(options, task)
     if options.get("normative"):
         return "normative"
     if has_torque(trials):
@@ -79,6 +77,15 @@ def calibration_mode(options: dict, trials: pd.DataFrame, *, task=None) -> str:
         raise InputError("[calibration] enabled", "calibration is on but no recording has a dynamometer torque in N·m"
                                                   f"{said}; or set normative = true")
     return "off"
+
+
+def check_normative_task(options: dict, task) -> None:
+    """InputError naming ``[calibration] normative`` when it is asked for on another task than the
+    knee extension (the normative values of Šarabon et al. 2021 are the knee extension's)."""
+    if options.get("normative") and task is not None and not (task.is_knee and task.positive == "extension"):
+        raise InputError("[calibration] normative", f"the normative values (Šarabon et al. 2021) are the knee "
+                                                    f"extension's, not the {task.joint}'s {task.positive}: calibrate "
+                                                    "against a dynamometer, or set normative = false")
 
 
 def body_mass(options: dict, subject: str, model_options: dict | None = None) -> float:
@@ -102,6 +109,28 @@ def body_mass(options: dict, subject: str, model_options: dict | None = None) ->
     if isinstance(given, bool) or not isinstance(given, (int, float)) or not math.isfinite(float(given)):
         raise InputError("[calibration] body_mass_kg", f"expected a body mass in kg, got {given!r}")
     return float(given)
+
+
+def fit_options(options: dict) -> dict:
+    """The keyword arguments of :func:`synergysim.calibration.calibrate` from a ``[calibration]``
+    section (``parameters``, ``gains``, ``groups``, ``strength``, ``lengths``, ``fit_emg``); an
+    unknown group is an InputError naming ``[calibration] groups``."""
+    from synergysim.calibration.parameters import FUNCTIONAL_GROUPS, MUSCLE_GROUPS
+
+    groups = options.get("groups", "auto")
+    if groups == "auto" or groups is None:
+        groups = None
+    else:
+        groups = [groups] if isinstance(groups, str) else list(groups)
+        names = (*MUSCLE_GROUPS, *FUNCTIONAL_GROUPS)
+        unknown = [g for g in groups if g not in names]
+        if unknown or not groups:
+            raise InputError("[calibration] groups", f"allowed values are \"auto\" or a list of {', '.join(map(repr, names))} "
+                                                     f"(the knee extension's groups, or another task's by function), but "
+                                                     f"got {options.get('groups')!r}")
+    return {"parameters": options.get("parameters", "auto"), "gains": options.get("gains", "relative"), "groups": groups,
+            "strength": options.get("strength", "groups"), "lengths": options.get("lengths", "groups"),
+            "fit_emg": bool(options.get("fit_emg", True))}
 
 
 def _model_label(mode: str, sex: str | None = None, mass: float | None = None) -> str:
@@ -145,11 +174,12 @@ def calibrate_subjects(activations: pd.DataFrame, trials: pd.DataFrame, model, o
     """
     from synergysim.calibration import calibrate, calibration_trials, cross_validate
     from synergysim.calibration.normative import calibrate_normative
+    from synergysim.calibration.parameters import model_channels
 
     subjects = sorted(activations["subject"].dropna().astype(str).unique())
     out = {"mode": mode, "subjects": {}, "parameters": [], "fit": [], "predictions": [], "failures": {}}
-    fit_options = {"strength": options.get("strength", "groups"), "lengths": options.get("lengths", "groups"),
-                   "fit_emg": bool(options.get("fit_emg", True))}
+    fitting = fit_options(options)
+    channels = model_channels(model)
     cv = options.get("cv", "none")
     normative_cache: dict = {}
     with tempfile.TemporaryDirectory(prefix="synergysim-calibrate-") as folder:
@@ -171,13 +201,13 @@ def calibrate_subjects(activations: pd.DataFrame, trials: pd.DataFrame, model, o
                     cv_metrics = None
                 else:
                     label = _model_label(mode)
-                    data = calibration_trials(activations, trials, subject=subject)
-                    calibration = calibrate(model, data, osim_path=path, **fit_options)
+                    data = calibration_trials(activations, trials, subject=subject, channels=channels)
+                    calibration = calibrate(model, data, osim_path=path, **fitting)
                     predictions = calibration.predictions.assign(held_out="")
                     cv_metrics = None
                     if cv != "none":
                         try:
-                            cv_table, cv_metrics = cross_validate(model, data, cv, **fit_options)
+                            cv_table, cv_metrics = cross_validate(model, data, cv, **fitting)
                         except InputError as error:
                             if strict:
                                 raise
@@ -194,21 +224,28 @@ def calibrate_subjects(activations: pd.DataFrame, trials: pd.DataFrame, model, o
                     progress.warn(f"subject {subject} not calibrated: {out['failures'][subject]}")
                 continue
             osim = Path(calibration.osim_path).read_bytes()
-            gains = dict(zip(CANONICAL_MUSCLES, (float(g) for g in calibration.gains)))
+            gains = dict(zip(channels, (float(g) for g in calibration.gains)))
             fit = calibration.fit
             out["subjects"][subject] = {"model": label, "osim": osim, "gains": gains,
                                         "shape_factor": float(calibration.shape_factor), "notes": calibration.notes,
                                         "fit": fit, "cv": cv_metrics,
-                                        "parameters": calibration.parameter_values()}
+                                        "parameters": calibration.parameter_summary(),
+                                        "parameter_set": calibration.parameter_set,
+                                        "parameter_set_reason": calibration.parameter_set_reason,
+                                        "confounded": calibration.confounded}
             out["parameters"].extend(_rows(calibration, subject, label))
             generic = (cv_metrics or {}).get("generic") or _generic_metrics(calibration)
             out["fit"].append({
-                "subject": subject, "model": label, "n_trials": int(fit["n"]), "peak_nm": fit["peak_nm"],
-                "r2": fit["r2"], "rmse_nm": fit["rmse_nm"], "rmse_pct": fit["rmse_pct"], "bias_nm": fit["bias_nm"],
+                "subject": subject, "model": label, "parameter_set": calibration.parameter_set,
+                "parameter_set_reason": calibration.parameter_set_reason, "n_trials": int(fit["n"]),
+                "peak_nm": fit["peak_nm"], "r2": fit["r2"], "rmse_nm": fit["rmse_nm"], "rmse_pct": fit["rmse_pct"],
+                "bias_nm": fit["bias_nm"], "noise_sd_nm": calibration.optimiser.get("noise_sd_nm", float("nan")),
                 "cv": cv if mode != "normative" else "none",
                 **{f"cv_{k}": (cv_metrics or {}).get(k, float("nan")) for k in ("r2", "rmse_nm", "rmse_pct", "bias_nm")},
                 **{f"generic_{k}": generic.get(k, float("nan")) for k in ("r2", "rmse_nm", "rmse_pct", "bias_nm")},
-                "bounds_hit": "; ".join(calibration.bounds_hit), "seconds": time.perf_counter() - started,
+                "bounds_hit": "; ".join(calibration.bounds_hit),
+                "confounded": "; ".join(pair["text"] for pair in calibration.confounded),
+                "seconds": time.perf_counter() - started,
                 "evaluator_max_difference_nm": fit.get("evaluator_max_difference_nm", float("nan")),
                 "osim": f"{osim_folder}{subject}.osim"})
             for row in predictions.to_dict(orient="records"):
@@ -255,8 +292,11 @@ def tables(result: dict | None) -> dict[str, pd.DataFrame]:
 
 
 def json_document(result: dict) -> dict:
-    """The ``synergysim calibrate --json`` document: ``subjects`` (``subject``, ``parameters``,
-    ``fit`` {r2, rmse_nm, ...}, ``cv`` {r2, rmse_nm, ...}, and ``model``, ``osim``, ``bounds_hit``)
+    """The ``synergysim calibrate --json`` document: ``subjects`` (``subject``, ``parameters`` (name
+    -> {``value``, ``ci95`` [lo, hi], ``identified``, ``bound_hit``}, and ``confounded_with``,
+    ``relative_to`` when set), ``parameter_set`` and ``parameter_set_reason``, ``confounded`` (the
+    pairs that trade off), ``fit`` {r2, rmse_nm, ...}, ``cv`` {r2, rmse_nm, ...}, and ``model``,
+    ``osim``, ``bounds_hit``, ``notes``)
     and ``predictions`` (``recording``, ``subject``, ``knee_angle_deg``, ``trial``, ``measured_nm``,
     ``predicted_nm``, ``fold``; and ``uncalibrated_nm``) of the study's trials (a normative
     calibration, fitted to no trial, has none)."""
@@ -268,6 +308,8 @@ def json_document(result: dict) -> dict:
         subjects.append({
             "subject": subject,
             "parameters": entry["parameters"],
+            "parameter_set": entry.get("parameter_set", ""), "parameter_set_reason": entry.get("parameter_set_reason", ""),
+            "confounded": entry.get("confounded", []), "notes": list(entry.get("notes", [])),
             "fit": {"r2": row["r2"], "rmse_nm": row["rmse_nm"], "rmse_pct": row["rmse_pct"], "bias_nm": row["bias_nm"],
                     "n": row["n_trials"]},
             "cv": None if cv is None else {"r2": cv["r2"], "rmse_nm": cv["rmse_nm"], "rmse_pct": cv["rmse_pct"],
@@ -314,9 +356,7 @@ def calibrate_study(path, config=None, *, out, cv: str | None = None, normative:
     if changes:
         config = merge_config(config, {"calibration": changes}, source="options")
     task = stages.study_task(config["model"])
-    if not (task.is_knee and task.positive == "extension"):
-        raise InputError("[model] joint", f"the calibration is the knee extension's for now (its muscle groups and "
-                                          f"normative curve), not the {task.joint}'s {task.positive}")
+    check_normative_task(config["calibration"], task)  # refused before anything is read
     root = Path(path)
     if not root.is_dir():
         raise InputError(root, "the study folder does not exist" if not root.exists() else "the study must be a folder")
@@ -351,7 +391,9 @@ def calibrate_study(path, config=None, *, out, cv: str | None = None, normative:
         units = sorted(set(trials.get("measured_torque_unit", pd.Series(dtype=str)).dropna().astype(str)))
         said = (f"its torque channels are {', '.join(units)} (give --torque-scale N·m per unit)" if units else
                 "no recording has a torque channel (a Torque column, or a channel mapped to torque)")
-        raise InputError(root, f"nothing to calibrate against: {said}; or calibrate to normative values (--normative)")
+        normative = "; or calibrate to normative values (--normative)" if task.is_knee and task.positive == "extension" \
+            else f" (the {task.joint}'s {task.positive} has no normative values to calibrate to)"
+        raise InputError(root, f"nothing to calibrate against: {said}{normative}")
     model = stages.knee_model(config["model"])
     result = calibrate_subjects(activations["table"], trials, model, options, mode=mode, strict=True,
                                 progress=progress, osim_folder="", model_options=config["model"])
@@ -369,5 +411,5 @@ def calibrate_study(path, config=None, *, out, cv: str | None = None, normative:
 
 
 __all__ = ["CALIBRATION_DEFAULTS", "CALIBRATION_TABLES", "ENABLED_CHOICES", "body_mass", "calibrate_study",
-           "calibrate_subjects",
+           "calibrate_subjects", "check_normative_task", "fit_options",
            "calibrated_activations", "calibration_mode", "has_torque", "json_document", "tables"]
