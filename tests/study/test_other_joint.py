@@ -103,9 +103,14 @@ def test_the_closed_loop_refuses_another_joint(tmp_path):
     assert not (tmp_path / "out").exists()
 
 
-def test_calibrate_refuses_another_joint(ankle_run, tmp_path):
+def test_calibrating_another_joint_needs_its_own_torque(ankle_run, tmp_path):
+    """The ankle study has no torque channel and the normative values are the knee's: both
+    calibrations are refused in one line naming what is missing, nothing written."""
     study, _, _ = ankle_run
     result = run_cli("calibrate", study, "--out", tmp_path / "out", "--joint", "ankle")
-    assert result.returncode == 2
-    assert result.stderr.strip().startswith("synergysim: error: --joint:") and "knee extension's for now" in result.stderr
+    assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1
+    assert "nothing to calibrate against" in result.stderr and "no normative values" in result.stderr
+    normative = run_cli("calibrate", study, "--out", tmp_path / "out", "--joint", "ankle", "--normative")
+    assert normative.returncode == 2 and normative.stderr.strip().startswith("synergysim: error: --normative:")
+    assert "knee extension's, not the ankle's plantarflexion" in normative.stderr
     assert not (tmp_path / "out").exists()
