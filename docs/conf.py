@@ -1,0 +1,238 @@
+"""Sphinx configuration of synergysim's documentation.
+
+Build: ``python -m sphinx -W -b html docs docs/_build/html`` (warnings are errors).
+
+The API pages (``docs/api/*.rst``) are written at build time from each subpackage's ``__all__``
+(``_write_api_pages`` below), so a name added to a package's ``__all__`` is documented without
+editing these files, and a name removed does not leave a dead page.
+"""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+import os
+import re
+import sys
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+sys.path.insert(0, str(ROOT / "src"))  # the checkout's code wins over an installed copy
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+import synergysim  # noqa: E402
+
+project = "synergysim"
+author = "the synergysim authors"
+copyright = "synergysim authors; MIT licence"
+release = version = synergysim.__version__
+
+extensions = [
+    "sphinx.ext.autodoc",
+    "sphinx.ext.autosummary",
+    "sphinx.ext.intersphinx",
+    "sphinx.ext.mathjax",
+    "sphinx.ext.viewcode",
+    "numpydoc",
+    "sphinx_gallery.gen_gallery",
+]
+
+templates_path = ["_templates"]
+exclude_patterns = ["_build", "generated/*.examples", "auto_examples/*.ipynb", "auto_examples/*.py",
+                    "auto_examples/*.zip", "auto_examples/*.json", "auto_examples/*.md5",
+                    "auto_examples/*.pickle", "sg_execution_times.rst"]
+root_doc = "index"
+default_role = "obj"
+nitpicky = False
+suppress_warnings = ["config.cache"]  # sphinx-gallery's callables in the config are not picklable
+
+html_theme = "pydata_sphinx_theme"
+html_title = f"synergysim {release}"
+html_theme_options = {
+    "navigation_depth": 2,
+    "show_toc_level": 2,
+    "navbar_align": "left",
+    "secondary_sidebar_items": ["page-toc"],
+}
+html_static_path: list[str] = []
+html_last_updated_fmt = None
+
+# -- autodoc / autosummary / numpydoc --------------------------------------------------------------
+autosummary_generate = True
+autosummary_imported_members = True
+autodoc_default_options = {"members": False}
+autodoc_typehints = "none"  # numpydoc's "Parameters" say the types; signatures stay readable
+autodoc_mock_imports: list[str] = []
+# Class pages list their public methods and attributes in a summary table, without one stub page
+# per member (which would double the build and repeat each docstring).
+numpydoc_show_class_members = False
+numpydoc_show_inherited_class_members = False
+numpydoc_class_members_toctree = False
+numpydoc_attributes_as_param_list = True
+numpydoc_xref_param_type = False
+numpydoc_validation_checks: set[str] = set()
+
+intersphinx_mapping = {
+    "python": ("https://docs.python.org/3", None),
+    "numpy": ("https://numpy.org/doc/stable", None),
+    "pandas": ("https://pandas.pydata.org/docs", None),
+}
+# The build stays offline-capable: intersphinx is tried, and its absence is not a warning.
+intersphinx_timeout = 5
+if os.environ.get("SYNERGYSIM_DOCS_OFFLINE", "1") == "1":
+    intersphinx_mapping = {}
+    extensions.remove("sphinx.ext.intersphinx")
+
+# -- sphinx-gallery ---------------------------------------------------------------------------------
+sphinx_gallery_conf = {
+    "examples_dirs": str(ROOT / "examples"),
+    "gallery_dirs": "auto_examples",
+    "filename_pattern": r"/plot_",  # every plot_*.py runs during the build
+    "download_all_examples": False,
+    "remove_config_comments": True,
+    "within_subsection_order": "FileNameSortKey",
+    "matplotlib_animations": False,
+    "abort_on_example_error": True,
+    "show_memory": False,
+    "reset_modules": ("matplotlib",),
+    "capture_repr": ("_repr_html_",),
+    "image_scrapers": ("matplotlib",),
+    "min_reported_time": 1,
+    "write_computation_times": False,
+}
+
+# -- the API pages, from __all__ --------------------------------------------------------------------
+#: (module, title, one line) per API page, in the pipeline's order.
+API_PAGES = [
+    ("synergysim", "synergysim", "the top-level names: reading, the one data type, the study run"),
+    ("synergysim.recording", "synergysim.recording", "the Recording type and the muscle names"),
+    ("synergysim.io", "synergysim.io", "one reader per format, the study folder"),
+    ("synergysim.task", "synergysim.task", "the task: joint, direction, channels"),
+    ("synergysim.emg", "synergysim.emg", "trials, cut-off, filters, features, activations, analysis"),
+    ("synergysim.synergies", "synergysim.synergies", "NMF synergies, VAF, rank choice, similarity"),
+    ("synergysim.model", "synergysim.model", "the OpenSim knee, user models, channel maps"),
+    ("synergysim.protocol", "synergysim.protocol", "isometric torque, the counter-torque protocol"),
+    ("synergysim.evolve", "synergysim.evolve", "GA, CMA-ES, static optimisation, the solution space"),
+    ("synergysim.calibration", "synergysim.calibration", "per-subject calibration to the dynamometer"),
+    ("synergysim.closed_loop", "synergysim.closed_loop", "the NEST spinal circuit and the lockstep loop"),
+    ("synergysim.simulation", "synergysim.simulation", "the synthetic study with its ground truth"),
+    ("synergysim.study", "synergysim.study", "batch runs of the whole pipeline"),
+    ("synergysim.report", "synergysim.report", "the HTML report from a results folder"),
+    ("synergysim.schema", "synergysim.schema", "the study configuration's schema"),
+    ("synergysim.errors", "synergysim.errors", "the one exception type for bad input"),
+]
+
+
+def public_names(modname: str) -> list[str]:
+    """A module's public names: its ``__all__``, else what it defines without a leading underscore."""
+    module = importlib.import_module(modname)
+    names = getattr(module, "__all__", None)
+    if names is None:
+        names = [name for name, obj in vars(module).items()
+                 if not name.startswith("_") and not inspect.ismodule(obj)
+                 and getattr(obj, "__module__", modname) == modname
+                 and (inspect.isclass(obj) or inspect.isfunction(obj) or name.isupper())]
+    return sorted(dict.fromkeys(names), key=lambda n: (not n[:1].isupper() or n.isupper(), n.lower()))
+
+
+def _kind(obj) -> str:
+    if inspect.isclass(obj):
+        return "class"
+    if callable(obj):
+        return "function"
+    return "data"
+
+
+def _home(obj) -> str | None:
+    """The API page an object is documented on: the longest page module its ``__module__`` is in."""
+    where = getattr(obj, "__module__", None) or ""
+    pages = [m for m, _, _ in API_PAGES if where == m or where.startswith(m + ".")]
+    return max(pages, key=len) if pages else None
+
+
+def _write_api_pages() -> None:
+    api = HERE / "api"
+    api.mkdir(exist_ok=True)
+    listed = {m: public_names(m) for m, _, _ in API_PAGES}
+    # A class or function exported by two packages is documented once, on its home page (or the
+    # first page listing it) and pointed to from the others.
+    owner: dict[int, str] = {}
+    for modname, names in listed.items():
+        module = importlib.import_module(modname)
+        for name in names:
+            obj = getattr(module, name)
+            if _kind(obj) == "data":
+                continue
+            home = _home(obj)
+            if home in listed and name in listed[home] and getattr(importlib.import_module(home), name) is obj:
+                owner.setdefault(id(obj), f"{home}.{name}")
+            else:
+                owner.setdefault(id(obj), f"{modname}.{name}")
+    index = ["API reference", "=============", "",
+             "Every public name of every subpackage, generated from the packages' ``__all__`` and",
+             "numpydoc docstrings. Angles are in degrees, torques in N·m, activations in [0, 1]",
+             "(:doc:`../guide/conventions`).", "", ".. toctree::", "   :maxdepth: 1", ""]
+    for modname, title, line in API_PAGES:
+        module = importlib.import_module(modname)
+        groups: dict[str, list[str]] = {"class": [], "function": [], "data": [], "elsewhere": []}
+        for name in listed[modname]:
+            obj = getattr(module, name)
+            kind = _kind(obj)
+            if kind != "data" and owner[id(obj)] != f"{modname}.{name}":
+                groups["elsewhere"].append(owner[id(obj)])
+            else:
+                groups[kind].append(name)
+        page = [f"``{title}``", "=" * (len(title) + 4), "", f"*{line}*", "", f".. automodule:: {modname}",
+                "   :no-members:", "", f".. currentmodule:: {modname}", ""]
+        for kind, heading in (("class", "Classes"), ("function", "Functions")):
+            if groups[kind]:
+                page += [heading, "-" * len(heading), "", ".. autosummary::", "   :toctree: ../generated/",
+                         "   :nosignatures:"]
+                page += [f"   :template: {kind}.rst", ""] + [f"   {name}" for name in groups[kind]] + [""]
+        if groups["data"]:
+            page += ["Constants and tables", "--------------------", ""]
+            for name in groups["data"]:
+                page += [f".. autodata:: {name}", "   :no-value:", ""]
+        if groups["elsewhere"]:
+            page += ["Also exported here", "------------------", ""]
+            page += [f"- :obj:`~{full}` (``{full}``)" for full in groups["elsewhere"]] + [""]
+        text = "\n".join(page)
+        target = api / f"{modname}.rst"
+        if not target.exists() or target.read_text() != text:
+            target.write_text(text)
+        index.append(f"   {modname}")
+    text = "\n".join(index) + "\n"
+    if not (api / "index.rst").exists() or (api / "index.rst").read_text() != text:
+        (api / "index.rst").write_text(text)
+
+
+
+
+def _escape_bars(text: str) -> str:
+    """``|x|`` (an absolute value in prose) would be an undefined rST substitution: escape the bars
+    outside inline literals, leaving tables and line blocks alone; inside a literal, a ". " gets a
+    zero-width space so that autosummary does not end the summary sentence there."""
+    stripped = text.lstrip()
+    if stripped.startswith(("|", "+-", "+=")):
+        return text
+    parts = text.split("``")
+    for i in range(0, len(parts), 2):  # the even parts are outside ``literals``
+        parts[i] = re.sub(r"\|", r"\\|", parts[i]) if parts[i].count("|") >= 2 else parts[i]
+    for i in range(1, len(parts), 2):  # inside: ". " is no sentence end for autosummary's summary line
+        parts[i] = parts[i].replace(". ", ".\u200b ")
+    return "``".join(parts)
+
+
+def _process_docstring(app, what, name, obj, options, lines):
+    lines[:] = [_escape_bars(line) for line in lines]
+
+
+def setup(app):
+    # Before numpydoc (priority 500) turns the docstring into rST.
+    app.connect("autodoc-process-docstring", _process_docstring, priority=100)
+
+
+# Written when the configuration is read, before Sphinx looks for source files and autosummary
+# writes its stubs.
+_write_api_pages()
