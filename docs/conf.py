@@ -233,6 +233,66 @@ def setup(app):
     app.connect("autodoc-process-docstring", _process_docstring, priority=100)
 
 
+def _toml(value) -> str:
+    if value is None:
+        return "(unset)"
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return f'"{value}"'
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{k} = {_toml(v)}" for k, v in value.items()) + "}"
+    return repr(value)
+
+
+def _write_configuration_reference() -> None:
+    """``guide/configuration_keys.rst``: every ``[section] key`` of :mod:`synergysim.schema`, its
+    type, default, range or choices and its line of documentation, one table per section."""
+    from synergysim import schema
+
+    lines = []
+    for section, about in schema.SECTIONS.items():
+        title = f"[{section}]"
+        lines += [title, "~" * len(title), "", about[:1].upper() + about[1:] + ".", "",
+                  ".. list-table::", "   :header-rows: 1", "   :widths: 18 14 16 52", "",
+                  "   * - key", "     - type", "     - default", "     - meaning"]
+        for key in schema.section_keys(section):
+            limits = key.range_text() or ""
+            if key.choices:
+                limits = "one of " + ", ".join(f"``{_toml(c)}``" for c in key.choices)
+            if key.also:
+                limits += (", or " if limits else "or ") + ", ".join(f"``{_toml(a)}``" for a in key.also)
+            doc = key.doc.replace("|", "\\|").replace("*", "\\*")
+            lines += [f"   * - ``{key.name}``", f"     - {' or '.join(key.kinds)}", f"     - ``{_toml(key.default)}``",
+                      f"     - {doc}" + (f" ({limits})" if limits else "")]
+        lines.append("")
+    text = "\n".join(lines)
+    target = HERE / "guide" / "configuration_keys.rst.inc"
+    if not target.exists() or target.read_text() != text:
+        target.write_text(text)
+
+
+def _write_calibration_bounds() -> None:
+    """``guide/calibration_bounds.rst.inc``: what the calibration fits and within which bounds, from
+    :data:`synergysim.calibration.BOUNDS` and :data:`~synergysim.calibration.MUSCLE_GROUPS`."""
+    from synergysim import calibration
+
+    lines = [".. list-table::", "   :header-rows: 1", "   :widths: 22 10 10 58", "",
+             "   * - parameter", "     - low", "     - high", "     - source of the bounds"]
+    for name, (low, high, source) in calibration.BOUNDS.items():
+        lines += [f"   * - ``{name}``", f"     - {low:g}", f"     - {high:g}", f"     - {source}"]
+    lines += ["", "Muscle groups (``strength:<group>`` and the length scales of a group):", ""]
+    lines += [f"- ``{group}``: {', '.join(channels)}" for group, channels in calibration.MUSCLE_GROUPS.items()]
+    text = "\n".join(lines) + "\n"
+    target = HERE / "guide" / "calibration_bounds.rst.inc"
+    if not target.exists() or target.read_text() != text:
+        target.write_text(text)
+
+
 # Written when the configuration is read, before Sphinx looks for source files and autosummary
 # writes its stubs.
 _write_api_pages()
+_write_configuration_reference()
+_write_calibration_bounds()

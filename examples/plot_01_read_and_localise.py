@@ -21,8 +21,12 @@ import numpy as np
 import synergysim as ss
 from synergysim.emg import locate_recording_activity
 
-# The gallery runs from docs/; the data live in the repository's tests/data.
-DATA = Path(__file__).resolve().parents[1] / "tests" / "data" / "uci_lower_limb"
+# The data live in the repository's tests/data (sphinx-gallery runs an example from its folder).
+try:
+    ROOT = Path(__file__).resolve().parents[1]
+except NameError:
+    ROOT = Path.cwd().parent
+DATA = ROOT / "tests" / "data" / "uci_lower_limb"
 
 recording = ss.read(DATA / "3Asen.txt")
 print(recording.summary())

@@ -6,7 +6,7 @@ Two ways from surface EMG to an activation per muscle and trial:
 
 - **the paper's** (Feldotto et al. 2022, Sec. 4.1.2): one cut-off frequency for the whole study,
   found from the averaged amplitude spectrum; each trial's feature is the frequency-weighted
-  amplitude sum F = Σ f·|V(f)| below it; every muscle is normalised to the rectus femoris
+  amplitude sum ``F = Σ f·|V(f)|`` below it; every muscle is normalised to the rectus femoris
   (RF), once per subject;
 - **the standard one** (SENIAM-style; Hermens et al. 2000, Merletti & Di Torino 1999): band-pass
   20-450 Hz, rectify, a 6 Hz linear envelope, the RMS over the trial, and a reference per muscle

@@ -5,8 +5,8 @@ Muscle-angle correlations and muscle synergies
 Two analyses of the trial activations:
 
 - how each muscle's activation changes with the knee angle: Pearson's r per subject and pooled
-  (:func:`~synergysim.emg.muscle_angle_correlations`; the paper's Fig. 7, Feldotto et al. 2022,
-  Sec. "Results: EMG Data Analysis", found RF, VL and VM inversely correlated with the angle);
+  (:func:`~synergysim.emg.muscle_angle_correlations`; Feldotto et al. 2022, Sec. "Results: EMG
+  Data Analysis", found RF, VL and VM inversely correlated with the angle);
 - which groups of muscles work together: non-negative matrix factorisation (scikit-learn's NMF)
   of the trials × muscles matrix, the number of synergies the fewest whose variance accounted
   for (VAF, uncentred) reaches 90 % (:func:`~synergysim.synergies.sweep_synergies`).

@@ -7,7 +7,7 @@ patterns produce the same torque? Three answers on the built-in knee:
 
 - **the paper's genetic algorithm** (Feldotto et al. 2022, Sec. "Genetic Algorithms to Compute
   Optimal Muscle Activation"; pymoo): seven genes in [0, 1], the largest rescaled to 1 (the
-  max-gene rule), fitness cos(|a_current − a_target|) of the angle at which the knee comes to rest
+  max-gene rule), fitness ``cos(|a_current − a_target|)`` of the angle at which the knee comes to rest
   against the natural pattern's counter torque. A few generations here; the paper ran about 20;
 - **static optimisation**: the pattern of least effort Σ a² with the same torque (SLSQP);
 - **the solution space**: every pattern with that torque, as the range each muscle can take and a
