@@ -19,6 +19,14 @@ class InputError(ValueError):
         The file, folder or option the problem was found in.
     reason : str
         What is wrong, in words a user can act on.
+
+    Examples
+    --------
+    >>> error = InputError("p1_60deg.csv", "the Times column does not increase")
+    >>> str(error), error.source, isinstance(error, ValueError)
+    ('p1_60deg.csv: the Times column does not increase', 'p1_60deg.csv', True)
+    >>> str(InputError(None, "no recording gives a trial"))
+    'no recording gives a trial'
     """
 
     def __init__(self, source: str | PathLike | None, reason: str):
@@ -28,7 +36,14 @@ class InputError(ValueError):
 
 
 def check_option(name: str, value, allowed) -> None:
-    """Raise :class:`InputError` unless ``value`` is one of ``allowed``."""
+    """Raise :class:`InputError` unless ``value`` is one of ``allowed``.
+
+    >>> check_option("method", "paper", ("paper", "standard"))
+    >>> check_option("method", "fast", ("paper", "standard"))
+    Traceback (most recent call last):
+    ...
+    synergysim.errors.InputError: method: allowed values are 'paper', 'standard', but got 'fast' instead
+    """
     if value not in allowed:
         allowed_text = ", ".join(repr(a) for a in allowed)
         raise InputError(name, f"allowed values are {allowed_text}, but got {value!r} instead")

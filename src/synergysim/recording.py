@@ -198,6 +198,21 @@ class Recording:
         Anything else the file said (units in the file, channel labels, ...).
     history : list of str
         The processing applied so far, one entry per step.
+
+    Examples
+    --------
+    >>> emg = np.zeros((2, 2000))
+    >>> rec = Recording(emg=emg, rate_hz=2000.0, muscles=("RF", "VL"), subject="p1", knee_angle_deg=60)
+    >>> rec.duration_s, rec.channel("VL").shape
+    (1.0, (2000,))
+    >>> Recording(emg=emg, rate_hz=500.0, muscles=("RF", "VL"), source="p1_60deg.csv")
+    Traceback (most recent call last):
+    ...
+    synergysim.errors.InputError: p1_60deg.csv: EMG sampling rate 500 Hz is below 900 Hz, too low for the 20-450 Hz surface-EMG band
+    >>> rec.require_muscles(["RF", "ST"])
+    Traceback (most recent call last):
+    ...
+    synergysim.errors.InputError: required muscle(s) missing: ST
     """
 
     emg: np.ndarray

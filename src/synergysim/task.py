@@ -137,14 +137,26 @@ class Task:
 
 
 def joint_channels(joint: str) -> tuple[str, ...]:
-    """A named joint's default channels (:data:`JOINTS`); () for a coordinate of no named joint."""
+    """A named joint's default channels (:data:`JOINTS`); () for a coordinate of no named joint.
+
+    >>> joint_channels("elbow"), joint_channels("wrist_flexion")
+    (('BB', 'BRA', 'BR', 'TB'), ())
+    """
     convention = JOINTS.get(str(joint).lower())
     return () if convention is None else convention.channels
 
 
 def parse_channels(channels, *, source: str = "channels") -> tuple[str, ...]:
     """A channel list (``"MG,LG,SOL"`` or a sequence) as a tuple of names, checked for repeats;
-    surface-EMG names are made canonical (``lateral gastrocnemius`` -> ``LG``), others kept."""
+    surface-EMG names are made canonical (``lateral gastrocnemius`` -> ``LG``), others kept.
+
+    >>> parse_channels("MG, LG,TA")
+    ('MG', 'LG', 'TA')
+    >>> parse_channels("RF,rect_fem_r")
+    Traceback (most recent call last):
+    ...
+    synergysim.errors.InputError: channels: channel RF is given twice
+    """
     from synergysim.recording import canonical_muscle_name
 
     if channels is None or channels == "" or channels == () or channels == []:
@@ -171,6 +183,21 @@ def make_task(joint: str = "knee", *, task: str | None = None, channels=None, co
     ``task``: the direction of the task's torque (default: the joint's, :data:`JOINTS`);
     ``channels``: the EMG channel set (default: the joint's); ``coordinate``: the model
     coordinate, when the joint is a named one but the model names its coordinate otherwise.
+
+    Examples
+    --------
+    A knee flexion task reports flexion torque positive; the knee's angle still grows with
+    flexion, so a positive torque now drives the angle up (``torque_sign`` +1, extension -1):
+
+    >>> flexion = make_task("knee", task="flexion")
+    >>> flexion.positive, flexion.torque_sign, knee_task().torque_sign
+    ('flexion', 1, -1)
+    >>> make_task("ankle", channels="MG,LG,TA").conventions()
+    'ankle angle deg (dorsiflexion positive); torques N·m and moment arms m, plantarflexion positive'
+    >>> make_task("ankle", task="extension")
+    Traceback (most recent call last):
+    ...
+    synergysim.errors.InputError: task: the ankle takes the tasks plantarflexion, dorsiflexion, but got 'extension'
     """
     if not isinstance(joint, str) or not joint.strip():
         raise InputError("joint", f"expected a joint (knee, elbow, ankle, hip) or a coordinate name, got {joint!r}")

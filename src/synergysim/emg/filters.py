@@ -26,14 +26,29 @@ MAX_NYQUIST_FRACTION = 0.95
 
 
 def remove_dc(emg: np.ndarray) -> np.ndarray:
-    """Subtract each channel's mean (volts in, volts out)."""
+    """Subtract each channel's mean (volts in, volts out).
+
+    Examples
+    --------
+    >>> remove_dc(np.array([[1.0, 2.0, 3.0], [5.0, 5.0, 8.0]]))
+    array([[-1.,  0.,  1.],
+           [-1., -1.,  2.]])
+    """
     emg = np.asarray(emg, dtype=float)
     return emg - emg.mean(axis=-1, keepdims=True)
 
 
 def band_edges(rate_hz: float, low_hz: float, high_hz: float) -> tuple[float, float, str]:
     """The usable band in Hz at ``rate_hz`` (Hz): ``high_hz`` clipped below 0.95 x Nyquist, with a
-    note saying so (else "")."""
+    note saying so (else "").
+
+    Examples
+    --------
+    >>> band_edges(1000.0, 20.0, 450.0)
+    (20.0, 450.0, '')
+    >>> band_edges(500.0, 20.0, 450.0)[1:]
+    (237.5, 'band-pass upper edge 450 Hz is not below Nyquist (250 Hz at 500 Hz); clipped to 237.5 Hz')
+    """
     nyquist = rate_hz / 2
     note = ""
     if high_hz >= MAX_NYQUIST_FRACTION * nyquist:
@@ -48,7 +63,19 @@ def band_edges(rate_hz: float, low_hz: float, high_hz: float) -> tuple[float, fl
 
 def bandpass(emg: np.ndarray, rate_hz: float, *, low_hz: float = 20.0, high_hz: float = 450.0,
              order: int = 4) -> np.ndarray:
-    """Zero-lag Butterworth band-pass (volts in, volts out); the upper edge is clipped below Nyquist."""
+    """Zero-lag Butterworth band-pass (volts in, volts out); the upper edge is clipped below Nyquist.
+
+    Examples
+    --------
+    A 5 Hz movement artefact is removed, a 100 Hz component kept at its amplitude:
+
+    >>> rate_hz = 2000.0
+    >>> t = np.arange(0, 1, 1 / rate_hz)
+    >>> artefact, emg = 2e-3 * np.sin(2 * np.pi * 5 * t), 1e-3 * np.sin(2 * np.pi * 100 * t)
+    >>> out = bandpass(artefact + emg, rate_hz)[200:-200]  # away from the edges
+    >>> bool(np.allclose(out, emg[200:-200], atol=1e-5))  # within 1 % of the EMG's amplitude
+    True
+    """
     from scipy.signal import butter, sosfiltfilt
 
     low_hz, high_hz, _ = band_edges(rate_hz, low_hz, high_hz)
@@ -57,7 +84,13 @@ def bandpass(emg: np.ndarray, rate_hz: float, *, low_hz: float = 20.0, high_hz: 
 
 
 def rectify(emg: np.ndarray) -> np.ndarray:
-    """Full-wave rectification."""
+    """Full-wave rectification.
+
+    Examples
+    --------
+    >>> rectify(np.array([-2e-3, 0.0, 1e-3]))
+    array([0.002, 0.   , 0.001])
+    """
     return np.abs(emg)
 
 
@@ -74,7 +107,19 @@ def lowpass(signal: np.ndarray, rate_hz: float, *, cutoff_hz: float = ENVELOPE_C
 
 def linear_envelope(emg: np.ndarray, rate_hz: float, *, band_hz: tuple[float, float] = SENIAM_BAND_HZ,
                     envelope_hz: float = ENVELOPE_CUTOFF_HZ, order: int = 4) -> np.ndarray:
-    """The standard chain: DC removal, band-pass, rectification, low-pass. Volts (non-negative)."""
+    """The standard chain: DC removal, band-pass, rectification, low-pass. Volts (non-negative).
+
+    Examples
+    --------
+    The envelope of a steady 97 Hz burst of amplitude 1 mV is the mean of a rectified sine,
+    2/pi mV:
+
+    >>> rate_hz = 2000.0
+    >>> t = np.arange(0, 2, 1 / rate_hz)
+    >>> envelope = linear_envelope(1e-3 * np.sin(2 * np.pi * 97 * t), rate_hz)
+    >>> round(float(envelope[1000:3000].mean()) * 1e3, 3), round(2 / np.pi, 3)
+    (0.637, 0.637)
+    """
     filtered = bandpass(remove_dc(emg), rate_hz, low_hz=band_hz[0], high_hz=band_hz[1], order=order)
     # the low-pass can ring slightly below zero; an envelope is an amplitude
     return np.maximum(lowpass(rectify(filtered), rate_hz, cutoff_hz=envelope_hz, order=order), 0.0)

@@ -33,7 +33,17 @@ SCOPES = ("subject", "recording", "trial")
 
 
 def normalise_features(features: np.ndarray, reference, *, clip: bool = True) -> np.ndarray:
-    """``features / reference`` (broadcast), clipped to [0, 1]; NaN where the reference is not > 0."""
+    """``features / reference`` (broadcast), clipped to [0, 1]; NaN where the reference is not > 0.
+
+    Examples
+    --------
+    >>> normalise_features(np.array([0.5, 1.2, 0.0]), 1.0)
+    array([0.5, 1. , 0. ])
+    >>> normalise_features(np.array([0.5, 1.2]), 1.0, clip=False)
+    array([0.5, 1.2])
+    >>> normalise_features(np.array([1.0]), 0.0)
+    array([nan])
+    """
     features = np.asarray(features, dtype=float)
     reference = np.asarray(reference, dtype=float)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):

@@ -39,13 +39,21 @@ _ANGLE = re.compile(r"^(-?\d+(?:\.\d+)?)\s*(?:deg|degs|degrees|°)?$", re.IGNORE
 
 
 def participant_of(folder_name: str) -> str | None:
-    """``"p3"`` for ``p3``, ``P3``, ``participant_3``; None otherwise."""
+    """``"p3"`` for ``p3``, ``P3``, ``participant_3``; None otherwise.
+
+    >>> participant_of("P3"), participant_of("participant_12"), participant_of("60deg")
+    ('p3', 'p12', None)
+    """
     match = _PARTICIPANT.match(folder_name.strip())
     return f"p{int(match.group(1))}" if match else None
 
 
 def angle_of(folder_name: str) -> float | None:
-    """60.0 for ``60deg``, ``60``, ``60 deg``; None otherwise."""
+    """60.0 for ``60deg``, ``60``, ``60 deg``; None otherwise.
+
+    >>> angle_of("60deg"), angle_of("60 deg"), angle_of("-30deg"), angle_of("p1")
+    (60.0, 60.0, -30.0, None)
+    """
     match = _ANGLE.match(folder_name.strip())
     return float(match.group(1)) if match else None
 

@@ -21,7 +21,15 @@ from synergysim.recording import CANONICAL_MUSCLES, canonical_muscle_name
 
 
 def check_number(value, *, name: str, low: float, high: float, unit: str = "deg") -> float:
-    """``value`` as a float in [low, high], or :class:`InputError` naming ``name``."""
+    """``value`` as a float in [low, high], or :class:`InputError` naming ``name``.
+
+    >>> check_number("60", name="--angle", low=0, high=120)
+    60.0
+    >>> check_number(130, name="--angle", low=0, high=120)
+    Traceback (most recent call last):
+    ...
+    synergysim.errors.InputError: --angle: 130 deg is outside 0 to 120 deg
+    """
     try:
         number = float(value)
     except (TypeError, ValueError):
@@ -69,6 +77,14 @@ def check_channel_activations(activations: Mapping | None, *, name: str = "activ
     ``channels``: the task's channel set (default the knee's seven). Unknown names, a channel
     given twice (``RF`` and ``rect_fem``), non-numbers and values outside [0, 1] raise
     :class:`InputError` naming ``name``.
+
+    >>> values, given = check_channel_activations({"RF": 1, "vas_lat_r": 0.5})
+    >>> values["VL"], values["TA"], given
+    (0.5, 0.0, ('RF', 'VL'))
+    >>> check_channel_activations({"RF": 1.5})
+    Traceback (most recent call last):
+    ...
+    synergysim.errors.InputError: activations: activation of RF is 1.5, outside [0, 1]
     """
     if activations is None:
         activations = {}

@@ -114,7 +114,11 @@ _SIDE = re.compile(r"[_\s-]?(r|l|right|left)$", re.IGNORECASE)
 
 
 def muscle_side(name: str) -> str | None:
-    """``"r"``, ``"l"`` or None from a name's side suffix (``vas_lat_r`` -> ``"r"``)."""
+    """``"r"``, ``"l"`` or None from a name's side suffix (``vas_lat_r`` -> ``"r"``).
+
+    >>> muscle_side("vas_lat_r"), muscle_side("vaslat_l"), muscle_side("psoas")
+    ('r', 'l', None)
+    """
     match = _SIDE.search(name)
     if match is None or match.start() == 0:
         return None
@@ -122,7 +126,15 @@ def muscle_side(name: str) -> str | None:
 
 
 def muscle_role(name: str) -> str | None:
-    """The anatomical role of a model muscle name, or None (``"vaslat_r"`` -> ``"vastus_lateralis"``)."""
+    """The anatomical role of a model muscle name, or None (``"vaslat_r"`` -> ``"vastus_lateralis"``).
+
+    Naming styles differ between models (gait2392, Rajagopal 2016, spelled out); the role does not:
+
+    >>> muscle_role("rect_fem_r"), muscle_role("recfem_r"), muscle_role("RectusFemoris_r")
+    ('rectus_femoris', 'rectus_femoris', 'rectus_femoris')
+    >>> muscle_role("bifemsh_r"), muscle_role("psoas_r")
+    ('biceps_femoris_short', None)
+    """
     base = name
     if muscle_side(name) is not None:
         base = _SIDE.sub("", name)
@@ -237,6 +249,19 @@ def default_muscle_map(model_muscles, *, side: str | None = None, channels=CANON
     joint studied is on ``side``). When two muscles share a role (e.g. a model with both
     ``vasti_r`` and ``vas_lat_r``) both follow the rule. A channel that is not a surface-EMG
     channel but a model muscle's own name drives that muscle alone.
+
+    Examples
+    --------
+    The vastus intermedius, which no surface electrode reaches, follows VL and VM; the left leg is
+    not driven when the knee studied is the right one:
+
+    >>> muscles = ["rect_fem_r", "vas_lat_r", "vas_med_r", "vas_int_r", "rect_fem_l"]
+    >>> leg = default_muscle_map(muscles, side="r")
+    >>> leg.describe()[3]
+    'vas_int_r = mean(VL, VM)  (default: vastus_intermedius)'
+    >>> activations = leg.model_activations({"RF": 1.0, "VL": 0.4, "VM": 0.8})
+    >>> round(activations["vas_int_r"], 6), activations["rect_fem_l"]
+    (0.6, 0.0)
     """
     channels = tuple(channels)
     available = set(channels)

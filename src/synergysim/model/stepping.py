@@ -133,7 +133,7 @@ class KneeStepper:
     >>> model = build_knee_model()
     >>> stepper = KneeStepper(model, 60.0)
     >>> sample = stepper.step({"vas_lat_r": 1.0}, 0.05)
-    >>> sample.knee_angle_deg, sample.activation[stepper.muscles.index("vas_lat_r")] > 0.9
+    >>> round(sample.knee_angle_deg, 6), bool(sample.activation[stepper.muscles.index("vas_lat_r")] > 0.9)
     (60.0, True)
     """
 

@@ -92,6 +92,18 @@ def fit_nmf(X, n_synergies: int, *, n_restarts: int = NMF_DEFAULTS["n_restarts"]
         Seed of the first restart (restart i uses random_state + i).
     max_iter, tol : default=200, 1e-4
         scikit-learn's stopping rule of one fit (:data:`NMF_DEFAULTS`).
+
+    Examples
+    --------
+    Activations made of two planted synergies (a quadriceps one and a hamstrings one) come back
+    with the planted weights:
+
+    >>> from synergysim.synergies import match_synergies
+    >>> W = np.array([[1.0, 0.8, 0.9, 0.1, 0.0, 0.0, 0.1], [0.0, 0.1, 0.0, 0.9, 1.0, 0.6, 0.2]])
+    >>> X = np.random.default_rng(0).uniform(0, 1, size=(40, 2)) @ W
+    >>> result = fit_nmf(X, 2)
+    >>> result.vaf > 0.9999, match_synergies(W, result.weights).mean > 0.99
+    (True, True)
     """
     X = check_matrix(X)
     if not 1 <= int(n_synergies) <= X.shape[1]:

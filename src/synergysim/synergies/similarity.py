@@ -12,7 +12,12 @@ from synergysim.errors import InputError
 
 
 def cosine_similarity_matrix(A: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """Cosine similarity of every row of A (k_a, m) with every row of B (k_b, m): (k_a, k_b)."""
+    """Cosine similarity of every row of A (k_a, m) with every row of B (k_b, m): (k_a, k_b).
+
+    >>> cosine_similarity_matrix(np.array([[1.0, 0.0], [0.0, 2.0]]), np.array([[1.0, 1.0]])).round(4)
+    array([[0.7071],
+           [0.7071]])
+    """
     A, B = np.atleast_2d(np.asarray(A, float)), np.atleast_2d(np.asarray(B, float))
     if A.shape[1] != B.shape[1]:
         raise InputError("synergies", f"weights over {A.shape[1]} and {B.shape[1]} muscles cannot be compared")
@@ -33,7 +38,15 @@ class SynergyMatch:
 
 def match_synergies(A: np.ndarray, B: np.ndarray) -> SynergyMatch:
     """Pair synergies of A and B to maximise the total cosine similarity
-    (the Hungarian algorithm, ``scipy.optimize.linear_sum_assignment``)."""
+    (the Hungarian algorithm, ``scipy.optimize.linear_sum_assignment``).
+
+    The same three synergies in another order are paired back, each with similarity 1:
+
+    >>> A = np.array([[1.0, 0.5, 0.0], [0.0, 1.0, 0.2], [0.1, 0.0, 1.0]])
+    >>> match = match_synergies(A, A[[2, 0, 1]])
+    >>> match.pairs, round(match.mean, 12)
+    ([(0, 1), (1, 2), (2, 0)], 1.0)
+    """
     from scipy.optimize import linear_sum_assignment
 
     S = cosine_similarity_matrix(A, B)
