@@ -47,13 +47,14 @@ print(f"SNR {found.snr_db:.1f} dB, method: {found.method}")
 # localisation never saw: each trial falls on a leg extension (a low flexion angle).
 fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
 t = np.arange(recording.n_samples) / recording.rate_hz
+step_mv = 2.5 * np.percentile(np.abs(recording.emg), 99.9) * 1e3  # one channel above the other
 for i, muscle in enumerate(recording.muscles):
-    axes[0].plot(t, recording.emg[i] * 1e3 + 2 * i, lw=0.4, label=muscle)
+    axes[0].plot(t, recording.emg[i] * 1e3 + step_mv * i, lw=0.4, label=muscle)
 axes[0].set_ylabel("EMG (mV, offset)")
 axes[0].legend(loc="upper right", ncol=4, fontsize=8)
 axes[1].plot(found.times_s, found.curve, color="k", lw=0.8)
 axes[1].axhline(found.threshold, color="tab:red", ls="--", label="threshold")
-axes[1].set_ylabel("activity")
+axes[1].set_ylabel("activity curve")
 axes[1].legend(loc="upper right", fontsize=8)
 angle = recording.aux["knee_angle"]
 axes[2].plot(np.arange(angle.data.size) / angle.rate_hz, angle.data, color="tab:green")

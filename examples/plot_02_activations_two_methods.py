@@ -51,6 +51,8 @@ fig, axes = plt.subplots(1, 3, figsize=(11, 3.6))
 axes[0].semilogy(cut.frequencies_hz, cut.amplitude, lw=0.8)
 axes[0].axvline(cut.cutoff_hz, color="tab:red", ls="--", label=f"cut-off {cut.cutoff_hz:.0f} Hz")
 axes[0].set_xlim(0, 500)
+shown = cut.amplitude[(cut.frequencies_hz >= 20) & (cut.frequencies_hz <= 500)]
+axes[0].set_ylim(shown.min() / 2, shown.max() * 2)
 axes[0].set_xlabel("frequency (Hz)")
 axes[0].set_ylabel("amplitude (V/√Hz)")
 axes[0].legend(fontsize=8)
@@ -58,8 +60,9 @@ for ax, method in zip(axes[1:], ("paper", "standard")):
     for muscle, part in both.groupby("muscle"):
         ax.scatter(part["true"], part[method], s=10, label=muscle)
     ax.plot([0, 1], [0, 1], color="grey", lw=0.8)
-    r = np.corrcoef(both["true"], both[method])[0, 1]
-    ax.set_title(f"{method} method (r = {r:.2f})")
+    pooled = np.corrcoef(both["true"], both[method])[0, 1]
+    within = np.mean([np.corrcoef(part["true"], part[method])[0, 1] for _, part in both.groupby("muscle")])
+    ax.set_title(f"{method}: r {pooled:.2f} pooled, {within:.2f} within muscles", fontsize=10)
     ax.set_xlabel("planted activation")
     ax.set_ylabel("estimated activation")
 axes[2].legend(fontsize=7, ncol=2)

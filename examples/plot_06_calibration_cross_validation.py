@@ -61,6 +61,7 @@ scales = parameters[parameters["name"].str.startswith(("strength:", "optimal_fib
 axes[1].barh(scales["name"], scales["value"] - 1.0, left=1.0,
              color=["tab:green" if ok else "lightgrey" for ok in scales.get("identified", [True] * len(scales))])
 axes[1].axvline(1.0, color="k", lw=0.8)
-axes[1].set_xlabel("fitted scale (1 = generic; green: identified by the torques)")
+axes[1].set_xlabel("fitted scale (1 = generic)")
+axes[1].set_title("green: identified by the torques", fontsize=9)
 axes[1].tick_params(axis="y", labelsize=7)
 fig.tight_layout()

@@ -42,26 +42,25 @@ evolved = result.tables["evolved"]
 print(torques[["recording", "trial", "knee_angle_deg", "muscle_torque_nm"]].to_string(index=False))
 
 # %%
-# Each trial's natural (EMG-derived) activations beside the GA's pattern with the same
-# plantarflexion torque. (``knee_angle_deg`` is the name the tables keep for the joint's angle.)
-activations = result.tables["activations"]
+# Left: each trial's ankle torque. Right: one trial's natural (EMG-derived) activations beside the
+# GA's pattern with the same plantarflexion torque. (``knee_angle_deg`` is the name the tables
+# keep for the joint's angle.)
 fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
 for angle, part in torques.groupby("knee_angle_deg"):
     axes[0].plot(part["trial"], part["muscle_torque_nm"], "o-", label=f"{angle:+.0f}°")
+axes[0].set_xticks(sorted(torques["trial"].unique()))
 axes[0].set_xlabel("trial")
 axes[0].set_ylabel("ankle torque (N·m, plantarflexion +)")
 axes[0].legend(title="ankle angle", fontsize=8)
-first = torques.iloc[0]
-natural = activations[(activations["recording"] == first["recording"]) & (activations["trial"] == first["trial"])]
-natural = natural.set_index("muscle").loc[channels, "activation"]
-value = "activation" if "activation" in evolved else evolved.select_dtypes("number").columns[-1]
-ga = evolved[(evolved["recording"] == first["recording"]) & (evolved["trial"] == first["trial"])]
-ga = ga.groupby("muscle")[value].mean().reindex(channels)
+# The evolved table has, per trial, run and channel, the natural and the evolved activation.
+first = evolved.iloc[0]
+trial = evolved[(evolved["recording"] == first["recording"]) & (evolved["trial"] == first["trial"])
+                & (evolved["run"] == first["run"])].set_index("muscle").loc[channels]
 x = np.arange(len(channels))
-axes[1].bar(x - 0.2, natural.values, width=0.4, label="natural")
-axes[1].bar(x + 0.2, ga.values, width=0.4, label="GA")
+axes[1].bar(x - 0.2, trial["natural"], width=0.4, label="natural (EMG)")
+axes[1].bar(x + 0.2, trial["evolved"], width=0.4, label=f"evolved ({first['solver']})")
 axes[1].set_xticks(x, channels)
 axes[1].set_ylabel("activation")
-axes[1].set_title(f"{first['recording']}, trial {first['trial']}")
+axes[1].set_title(f"{first['recording']}, trial {first['trial']}", fontsize=9)
 axes[1].legend(fontsize=8)
 fig.tight_layout()
