@@ -57,10 +57,11 @@ axes[1].plot(curve["n_synergies"], curve["vaf"], "o-")
 axes[1].axhline(0.9, color="tab:red", ls="--", lw=0.8)
 axes[1].set_xlabel("number of synergies")
 axes[1].set_ylabel("VAF")
+width = 0.8 / synergies.n_synergies
 for k, weights in enumerate(synergies.weights):
-    axes[2].bar(np.arange(len(synergies.muscles)) + 0.8 / synergies.n_synergies * k, weights,
-                width=0.8 / synergies.n_synergies, label=f"synergy {k + 1}")
-axes[2].set_xticks(np.arange(len(synergies.muscles)) + 0.3, synergies.muscles)
+    axes[2].bar(np.arange(len(synergies.muscles)) + width * (k - (synergies.n_synergies - 1) / 2), weights,
+                width=width, label=f"synergy {k + 1}")
+axes[2].set_xticks(np.arange(len(synergies.muscles)), synergies.muscles)
 axes[2].set_ylabel("weight (unit-norm)")
 axes[2].legend(fontsize=7)
 fig.tight_layout()
