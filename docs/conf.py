@@ -61,7 +61,6 @@ html_last_updated_fmt = None
 # -- autodoc / autosummary / numpydoc --------------------------------------------------------------
 autosummary_generate = True
 autosummary_imported_members = True
-autodoc_default_options = {"members": False}
 autodoc_typehints = "none"  # numpydoc's "Parameters" say the types; signatures stay readable
 autodoc_mock_imports: list[str] = []
 # Class pages list their public methods and attributes in a summary table, without one stub page
@@ -189,7 +188,8 @@ def _write_api_pages() -> None:
             if groups[kind]:
                 page += [heading, "-" * len(heading), "", ".. autosummary::", "   :toctree: ../generated/",
                          "   :nosignatures:"]
-                page += [f"   :template: {kind}.rst", ""] + [f"   {name}" for name in groups[kind]] + [""]
+                # the stubs come from _templates/autosummary/{class,function}.rst (by object type)
+                page += [""] + [f"   {name}" for name in groups[kind]] + [""]
         if groups["data"]:
             page += ["Constants and tables", "--------------------", ""]
             for name in groups["data"]:
