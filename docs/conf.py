@@ -12,6 +12,7 @@ from __future__ import annotations
 import importlib
 import inspect
 import os
+import pkgutil
 import re
 import sys
 from pathlib import Path
@@ -33,7 +34,6 @@ extensions = [
     "sphinx.ext.autosummary",
     "sphinx.ext.intersphinx",
     "sphinx.ext.mathjax",
-    "sphinx.ext.viewcode",
     "numpydoc",
     "sphinx_gallery.gen_gallery",
 ]
@@ -50,6 +50,8 @@ suppress_warnings = ["config.cache"]  # sphinx-gallery's callables in the config
 html_theme = "pydata_sphinx_theme"
 html_title = f"synergysim {release}"
 html_theme_options = {
+    # a collapsed sidebar keeps the build of ~600 pages fast (pydata renders it on every page)
+    "collapse_navigation": True,
     "navigation_depth": 2,
     "show_toc_level": 2,
     "navbar_align": "left",
@@ -102,6 +104,8 @@ sphinx_gallery_conf = {
 }
 
 # -- the API pages, from __all__ --------------------------------------------------------------------
+#: Modules with no page: the command line's (documented by ``--help`` and the README).
+SKIP_MODULES = {"synergysim.cli"}
 #: (module, title, one line) per API page, in the pipeline's order.
 API_PAGES = [
     ("synergysim", "synergysim", "the top-level names: reading, the one data type, the study run"),
@@ -150,6 +154,61 @@ def _home(obj) -> str | None:
     return max(pages, key=len) if pages else None
 
 
+def _submodules(modname: str) -> list[str]:
+    """The public modules of a package (no leading underscore; not the command line's)."""
+    module = importlib.import_module(modname)
+    if not hasattr(module, "__path__") or modname == "synergysim":
+        return []
+    return [f"{modname}.{info.name}" for info in pkgutil.iter_modules(module.__path__)
+            if not info.name.startswith("_") and f"{modname}.{info.name}" not in SKIP_MODULES]
+
+
+def _page(modname: str, title: str, line: str | None, names: list[str], owner: dict[int, str],
+          modules: list[str]) -> str:
+    """One API page: the module's docstring, its classes and functions (autosummary stubs), its
+    constants, the names documented on another page (links), and its submodules' pages."""
+    module = importlib.import_module(modname)
+    groups: dict[str, list[str]] = {"class": [], "function": [], "data": [], "elsewhere": []}
+    for name in names:
+        obj = getattr(module, name)
+        kind = _kind(obj)
+        if kind != "data" and owner[id(obj)] != f"{modname}.{name}":
+            groups["elsewhere"].append(owner[id(obj)])
+        else:
+            groups[kind].append(name)
+    page = [f"``{title}``", "=" * (len(title) + 4), ""] + ([f"*{line}*", ""] if line else [])
+    page += [f".. automodule:: {modname}", "   :no-members:"]
+    if any(name == modname.rsplit(".", 1)[-1] for name in _exported_by(modname.rsplit(".", 1)[0])):
+        page.append("   :no-index:")  # a module named as a function of its package (synergies.vaf)
+    page += ["", f".. currentmodule:: {modname}", ""]
+    for kind, heading in (("class", "Classes"), ("function", "Functions")):
+        if groups[kind]:
+            # the stubs come from _templates/autosummary/{class,function}.rst (by object type)
+            page += [heading, "-" * len(heading), "", ".. autosummary::", "   :toctree: ../generated/",
+                     "   :nosignatures:", ""] + [f"   {name}" for name in groups[kind]] + [""]
+    if groups["data"]:
+        page += ["Constants and tables", "--------------------", ""]
+        for name in groups["data"]:
+            page += [f".. autodata:: {name}", "   :no-value:", ""]
+    if groups["elsewhere"]:
+        heading = "Also here" if modname in dict((m, t) for m, t, _ in API_PAGES) else "Documented with the package"
+        page += [heading, "-" * len(heading), ""]
+        page += [f"- :obj:`~{full}` (``{full}``)" for full in groups["elsewhere"]] + [""]
+    if modules:
+        page += ["Modules", "-------", "", ".. toctree::", "   :maxdepth: 1", ""] + [f"   {m}" for m in modules] + [""]
+    return "\n".join(page)
+
+
+def _exported_by(package: str) -> list[str]:
+    module = importlib.import_module(package)
+    return list(getattr(module, "__all__", ()))
+
+
+def _write(path: Path, text: str) -> None:
+    if not path.exists() or path.read_text() != text:
+        path.write_text(text)
+
+
 def _write_api_pages() -> None:
     api = HERE / "api"
     api.mkdir(exist_ok=True)
@@ -168,45 +227,31 @@ def _write_api_pages() -> None:
                 owner.setdefault(id(obj), f"{home}.{name}")
             else:
                 owner.setdefault(id(obj), f"{modname}.{name}")
+    # Then every public module of the packages: what its package does not export is documented on
+    # the module's own page.
+    modules = {m: _submodules(m) for m, _, _ in API_PAGES}
+    module_names: dict[str, list[str]] = {}
+    for package, children in modules.items():
+        for child in children:
+            module = importlib.import_module(child)
+            explicit = hasattr(module, "__all__")
+            names = [n for n in public_names(child) if explicit or _kind(getattr(module, n)) != "data"]
+            for name in names:
+                obj = getattr(module, name)
+                if _kind(obj) != "data":
+                    owner.setdefault(id(obj), f"{child}.{name}")
+            module_names[child] = names
     index = ["API reference", "=============", "",
-             "Every public name of every subpackage, generated from the packages' ``__all__`` and",
+             "Every public name of every subpackage, generated from the packages' ``__all__`` (and",
+             "each public module's names the package does not export, on the module's page) and their",
              "numpydoc docstrings. Angles are in degrees, torques in N·m, activations in [0, 1]",
              "(:doc:`../guide/conventions`).", "", ".. toctree::", "   :maxdepth: 1", ""]
     for modname, title, line in API_PAGES:
-        module = importlib.import_module(modname)
-        groups: dict[str, list[str]] = {"class": [], "function": [], "data": [], "elsewhere": []}
-        for name in listed[modname]:
-            obj = getattr(module, name)
-            kind = _kind(obj)
-            if kind != "data" and owner[id(obj)] != f"{modname}.{name}":
-                groups["elsewhere"].append(owner[id(obj)])
-            else:
-                groups[kind].append(name)
-        page = [f"``{title}``", "=" * (len(title) + 4), "", f"*{line}*", "", f".. automodule:: {modname}",
-                "   :no-members:", "", f".. currentmodule:: {modname}", ""]
-        for kind, heading in (("class", "Classes"), ("function", "Functions")):
-            if groups[kind]:
-                page += [heading, "-" * len(heading), "", ".. autosummary::", "   :toctree: ../generated/",
-                         "   :nosignatures:"]
-                # the stubs come from _templates/autosummary/{class,function}.rst (by object type)
-                page += [""] + [f"   {name}" for name in groups[kind]] + [""]
-        if groups["data"]:
-            page += ["Constants and tables", "--------------------", ""]
-            for name in groups["data"]:
-                page += [f".. autodata:: {name}", "   :no-value:", ""]
-        if groups["elsewhere"]:
-            page += ["Also exported here", "------------------", ""]
-            page += [f"- :obj:`~{full}` (``{full}``)" for full in groups["elsewhere"]] + [""]
-        text = "\n".join(page)
-        target = api / f"{modname}.rst"
-        if not target.exists() or target.read_text() != text:
-            target.write_text(text)
+        _write(api / f"{modname}.rst", _page(modname, title, line, listed[modname], owner, modules[modname]))
         index.append(f"   {modname}")
-    text = "\n".join(index) + "\n"
-    if not (api / "index.rst").exists() or (api / "index.rst").read_text() != text:
-        (api / "index.rst").write_text(text)
-
-
+        for child in modules[modname]:
+            _write(api / f"{child}.rst", _page(child, child, None, module_names[child], owner, []))
+    _write(api / "index.rst", "\n".join(index) + "\n")
 
 
 def _escape_bars(text: str) -> str:
@@ -214,7 +259,7 @@ def _escape_bars(text: str) -> str:
     outside inline literals, leaving tables and line blocks alone; inside a literal, a ". " gets a
     zero-width space so that autosummary does not end the summary sentence there."""
     stripped = text.lstrip()
-    if stripped.startswith(("|", "+-", "+=")):
+    if stripped == "|" or stripped.startswith(("| ", "+-", "+=")):
         return text
     parts = text.split("``")
     for i in range(0, len(parts), 2):  # the even parts are outside ``literals``
