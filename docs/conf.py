@@ -2,9 +2,17 @@
 
 Build: ``python -m sphinx -W -b html docs docs/_build/html`` (warnings are errors).
 
-The API pages (``docs/api/*.rst``) are written at build time from each subpackage's ``__all__``
-(``_write_api_pages`` below), so a name added to a package's ``__all__`` is documented without
-editing these files, and a name removed does not leave a dead page.
+Pages written from the code at build time (not kept in git; ``docs/.gitignore``), so they cannot
+drift from it:
+
+- the API pages (``docs/api/*.rst``), from each subpackage's ``__all__`` and, per public module,
+  the names its package does not export (``_write_api_pages``): a name added to ``__all__`` is
+  documented without editing anything here, a name removed leaves no dead page;
+- the configuration reference (``guide/configuration_keys.rst.inc``) from :mod:`synergysim.schema`;
+- the calibration's bounds (``guide/calibration_bounds.rst.inc``) from
+  :data:`synergysim.calibration.BOUNDS`.
+
+The gallery (``examples/plot_*.py``) runs on every build; a failing example fails it.
 """
 
 from __future__ import annotations
@@ -32,7 +40,6 @@ release = version = synergysim.__version__
 extensions = [
     "sphinx.ext.autodoc",
     "sphinx.ext.autosummary",
-    "sphinx.ext.intersphinx",
     "sphinx.ext.mathjax",
     "numpydoc",
     "sphinx_gallery.gen_gallery",
@@ -65,25 +72,15 @@ autosummary_generate = True
 autosummary_imported_members = True
 autodoc_typehints = "none"  # numpydoc's "Parameters" say the types; signatures stay readable
 autodoc_mock_imports: list[str] = []
-# Class pages list their public methods and attributes in a summary table, without one stub page
-# per member (which would double the build and repeat each docstring).
+# A class page documents its methods inline (``:members:`` in _templates/autosummary/class.rst);
+# numpydoc's own member tables would list them twice, and its validation is off (the docstrings'
+# rST errors still fail the -W build).
 numpydoc_show_class_members = False
 numpydoc_show_inherited_class_members = False
 numpydoc_class_members_toctree = False
 numpydoc_attributes_as_param_list = True
 numpydoc_xref_param_type = False
 numpydoc_validation_checks: set[str] = set()
-
-intersphinx_mapping = {
-    "python": ("https://docs.python.org/3", None),
-    "numpy": ("https://numpy.org/doc/stable", None),
-    "pandas": ("https://pandas.pydata.org/docs", None),
-}
-# The build stays offline-capable: intersphinx is tried, and its absence is not a warning.
-intersphinx_timeout = 5
-if os.environ.get("SYNERGYSIM_DOCS_OFFLINE", "1") == "1":
-    intersphinx_mapping = {}
-    extensions.remove("sphinx.ext.intersphinx")
 
 # -- sphinx-gallery ---------------------------------------------------------------------------------
 sphinx_gallery_conf = {
