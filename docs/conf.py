@@ -10,7 +10,8 @@ drift from it:
   documented without editing anything here, a name removed leaves no dead page;
 - the configuration reference (``guide/configuration_keys.rst.inc``) from :mod:`synergysim.schema`;
 - the calibration's bounds (``guide/calibration_bounds.rst.inc``) from
-  :data:`synergysim.calibration.BOUNDS`.
+  :data:`synergysim.calibration.BOUNDS`;
+- the command-line reference (``guide/cli_reference.rst.inc``): every command's ``--help``.
 
 The gallery (``examples/plot_*.py``) runs on every build; a failing example fails it.
 """
@@ -333,8 +334,34 @@ def _write_calibration_bounds() -> None:
         target.write_text(text)
 
 
+def _write_cli_reference() -> None:
+    """``guide/cli_reference.rst.inc``: every command's ``--help``, from the click commands."""
+    import click
+
+    from synergysim.cli import cli
+
+    width = 100
+    lines: list[str] = []
+
+    def visit(command, path: list[str], parent) -> None:
+        context = click.Context(command, info_name=path[-1], parent=parent, terminal_width=width,
+                                max_content_width=width)
+        if path[1:]:
+            title = " ".join(path)
+            lines.extend([f"``{title}``", "~" * (len(title) + 4), "", ".. code-block:: text", ""])
+            lines.extend(f"   {line}".rstrip() for line in command.get_help(context).splitlines())
+            lines.append("")
+        if isinstance(command, click.Group):
+            for name in command.list_commands(context):
+                visit(command.get_command(context, name), [*path, name], context)
+
+    visit(cli, ["synergysim"], None)
+    _write(HERE / "guide" / "cli_reference.rst.inc", "\n".join(lines) + "\n")
+
+
 # Written when the configuration is read, before Sphinx looks for source files and autosummary
 # writes its stubs.
 _write_api_pages()
 _write_configuration_reference()
 _write_calibration_bounds()
+_write_cli_reference()
