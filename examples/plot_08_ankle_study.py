@@ -8,7 +8,7 @@ ankle, with the medial and lateral gastrocnemii (MG, LG) and the tibialis anteri
 of plantarflexion (−30°: the ankle's positive angle is dorsiflexion) and 10° of dorsiflexion.
 
 :func:`~synergysim.simulation.write_study` writes the recordings (Leeds CSV layout) and their
-ground truth; :func:`~synergysim.run_study` runs the whole pipeline with ``[model] joint =
+ground truth; :func:`~synergysim.study.run_study` runs the whole pipeline with ``[model] joint =
 "ankle"``. Every output says which joint and which direction is positive: here the torque is in
 N·m, plantarflexion positive.
 """
