@@ -37,7 +37,7 @@ knee = build_knee_model()
 data = calibration_trials(result.tables["activations"], result.tables["trials"], subject="p1")
 leg = calibrate(knee, data)
 parameters = pd.DataFrame(leg.parameters)
-print(parameters[[c for c in ("name", "value", "low", "high", "identified") if c in parameters]].to_string())
+print(parameters[[c for c in ("name", "value", "ci95", "sd", "low", "high", "identified") if c in parameters]].to_string())
 print("fit (OpenSim):", {k: round(v, 3) for k, v in leg.fit.items() if isinstance(v, float)})
 
 # %%
