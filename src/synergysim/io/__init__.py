@@ -154,9 +154,19 @@ def read(path, *, mapping=None, rate_hz=None, fmt=None, unit=None, subject=None,
 
     Examples
     --------
-    >>> recording = read("p1_60deg.csv")  # doctest: +SKIP
-    >>> recording.muscles, recording.rate_hz  # doctest: +SKIP
-    (('RF', 'VL', 'VM', 'ST', 'BF', 'MG', 'TA'), 2000.0)
+    A CSV export with a time column in seconds and one column per muscle, in volts; the subject
+    and the knee angle come from the file name:
+
+    >>> import pathlib, tempfile
+    >>> import numpy as np
+    >>> path = pathlib.Path(tempfile.mkdtemp()) / "p1_60deg.csv"
+    >>> t = np.arange(4000) / 2000.0
+    >>> emg = 1e-4 * np.sin(2 * np.pi * 97 * t)
+    >>> rows = [f"{a:.6f},{b:.8f},{-b:.8f}" for a, b in zip(t, emg)]
+    >>> _ = path.write_text("\\n".join(["time,RF,VL", *rows, ""]))
+    >>> recording = read(path)
+    >>> recording.muscles, recording.rate_hz, recording.knee_angle_deg, recording.subject
+    (('RF', 'VL'), 2000.0, 60.0, 'p1')
     """
     path = check_file(path)
     fmt, reader, given = _reader_and_options(path, fmt, {"mapping": mapping, "rate_hz": rate_hz, "unit": unit,
