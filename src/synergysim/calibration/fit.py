@@ -779,22 +779,10 @@ def opensim_torques(model, calibration: Calibration, data: CalibrationTrials, *,
 
 def calibrated_model(model, muscle_scales: dict, path):
     """The calibrated ``.osim`` of ``model`` (:func:`synergysim.model.scaled_knee_model`) loaded
-    back on ``model``'s task: the knee's as it is; another task's (its joint, direction and
-    channels, the held hip and ankle angles) reloaded with :func:`synergysim.model.load_model`."""
-    from synergysim.calibration.parameters import is_knee_extension
-    from synergysim.model import load_model
+    back on ``model``'s task (its joint, direction and channels, the held hip and ankle angles)."""
     from synergysim.model.calibrated import scaled_knee_model
-    from synergysim.task import JOINTS
 
-    scaled = scaled_knee_model(model, muscle_scales, path)
-    if is_knee_extension(model) and model_channels(model) == CANONICAL_MUSCLES:
-        return scaled
-    # scaled_knee_model reloads on the knee's task; until it keeps the model's own (issue 17), here
-    task = model.task
-    return load_model(path, knee_coordinate=model.knee_coordinate if task.is_knee else None,
-                      joint=task.joint if task.joint in JOINTS else model.knee_coordinate, task=task.positive,
-                      channels=task.channels, hip_flexion_deg=model.hip_flexion_deg, ankle_deg=model.ankle_deg,
-                      muscle_map=model._recipe[2].get("muscle_map"))
+    return scaled_knee_model(model, muscle_scales, path)
 
 
 def active_torques(model, angles_deg, activations) -> np.ndarray:

@@ -104,12 +104,10 @@ def scaled_knee_model(model, scales: Mapping[str, object], path):
     Returns
     -------
     KneeModel
-        Loaded from ``path`` (:func:`synergysim.model.load_model`) with ``model``'s knee
-        coordinate, flexion sign, held hip and ankle angles and muscle-map overrides; its
-        ``source`` is ``path``.
+        Loaded from ``path`` (:func:`synergysim.model.load_model`) on ``model``'s task (its
+        joint, direction and channels; the knee's coordinate and flexion sign), with its held hip
+        and ankle angles and muscle-map overrides; its ``source`` is ``path``.
     """
-    from synergysim.model.knee_model import load_model
-
     path = Path(path)
     if path.suffix.lower() != ".osim":
         raise InputError(path, "the calibrated model file must end in .osim")
@@ -134,9 +132,24 @@ def scaled_knee_model(model, scales: Mapping[str, object], path):
     except Exception as error:  # OpenSim raises RuntimeError with its own message
         text = str(error).strip().splitlines()
         raise InputError(path, f"OpenSim could not write the calibrated model ({text[0] if text else error})") from None
-    user_map = model._recipe[2].get("muscle_map")
-    return load_model(path, knee_coordinate=model.knee_coordinate, flexion_sign=model.flexion_sign,
-                      hip_flexion_deg=model.hip_flexion_deg, ankle_deg=model.ankle_deg, muscle_map=user_map)
+    return _reloaded_on_task(model, path)
+
+
+def _reloaded_on_task(model, path):
+    """The ``.osim`` at ``path`` loaded on ``model``'s task: the knee's coordinate and flexion sign
+    as they are; another task's joint, direction and channels; the held hip and ankle angles and
+    the muscle-map overrides of ``model``."""
+    from synergysim.model.knee_model import load_model
+    from synergysim.task import JOINTS
+
+    task, user_map = model.task, model._recipe[2].get("muscle_map")
+    if task.is_knee:
+        return load_model(path, knee_coordinate=model.knee_coordinate, flexion_sign=model.flexion_sign,
+                          hip_flexion_deg=model.hip_flexion_deg, ankle_deg=model.ankle_deg, muscle_map=user_map,
+                          task=task.positive, channels=task.channels)
+    return load_model(path, joint=task.joint if task.joint in JOINTS else model.knee_coordinate, task=task.positive,
+                      channels=task.channels, hip_flexion_deg=model.hip_flexion_deg, ankle_deg=model.ankle_deg,
+                      muscle_map=user_map)
 
 
 __all__ = ["MuscleScales", "SANE_SCALE", "muscle_parameters", "scaled_knee_model"]
