@@ -237,6 +237,9 @@ _SCHEMA: tuple[Key, ...] = (
     _k("report", "localisation_figures", "int", 4, "recordings with a trial-localisation figure inline (the rest linked)", low=0),
     _k("report", "dpi", "int", 80, "resolution of the figures (dots per inch)", low=10, high=600),
     _k("report", "leg_picture", "bool", True, "draw the leg at the strongest trial"),
+    _k("report", "figures", "str", "browser",
+       "how the figures are made: drawn by the reader's browser from the run's data (browser), or also written as files (png, svg)",
+       choices=("browser", "png", "svg")),
     # ------------------------------------------------------------------------------ closed_loop
     _k("closed_loop", "enabled", "bool", False, "run the closed loop"),
     _k("closed_loop", "angles", "list[float]", None, "knee flexion angles (degrees) to fit (unset: every angle of the study)",

@@ -105,11 +105,12 @@ class _WebSocket:
             pass
 
 
-def check_page(html_path, screenshot_path, *, timeout_s: float = 60.0) -> dict:
+def check_page(html_path, screenshot_path, *, timeout_s: float = 60.0, evaluate: str | None = None) -> dict:
     """Load ``html_path`` in headless Chromium; return console errors, images and the screenshot path.
 
     Returns ``{"errors": [str], "images": [{"alt", "complete", "naturalWidth"}], "title": str,
-    "screenshot": path}``.
+    "screenshot": path, "value": ...}``: ``value`` what the JavaScript expression ``evaluate``
+    gives in the loaded page (a promise awaited; JSON values only), None without one.
     """
     chromium = find_chromium()
     if chromium is None:
@@ -165,6 +166,14 @@ def check_page(html_path, screenshot_path, *, timeout_s: float = 60.0) -> dict:
             ".then(() => [...document.images].map(i => ({alt: i.alt, complete: i.complete, naturalWidth: i.naturalWidth})))"
         ))["result"]["value"]
         title = call("Runtime.evaluate", expression="document.title", returnByValue=True)["result"]["value"]
+        value = None
+        if evaluate is not None:
+            result = call("Runtime.evaluate", expression=evaluate, returnByValue=True, awaitPromise=True)
+            if "exceptionDetails" in result:
+                details = result["exceptionDetails"]
+                errors.append(details.get("exception", {}).get("description") or details.get("text", "exception"))
+            else:
+                value = result["result"].get("value")
         shot = call("Page.captureScreenshot", format="png")
         Path(screenshot_path).write_bytes(base64.b64decode(shot["data"]))
         for event in events:
@@ -176,7 +185,7 @@ def check_page(html_path, screenshot_path, *, timeout_s: float = 60.0) -> dict:
                 errors.append(json.dumps(params.get("args", []))[:500])
             elif method == "Log.entryAdded" and params.get("entry", {}).get("level") == "error":
                 errors.append(params["entry"].get("text", "")[:500])
-        return {"errors": errors, "images": images, "title": title, "screenshot": Path(screenshot_path)}
+        return {"errors": errors, "images": images, "title": title, "screenshot": Path(screenshot_path), "value": value}
     finally:
         if socket_ is not None:
             socket_.close()

@@ -13,6 +13,7 @@ from synergysim.errors import InputError
 
 import io
 import logging
+from collections.abc import Mapping
 
 import numpy as np
 
@@ -138,8 +139,17 @@ def correlations_figure(correlations, *, labels=KNEE_LABELS):
     return figure
 
 
+def torque_column(torques) -> str:
+    """The model's torque a figure shows: ``active_torque_nm`` (the trial's torque minus the
+    model's at rest in the same posture, like a dynamometer's plateau minus rest; issue 18), or
+    ``muscle_torque_nm`` in the tables of a run made before the torques table had it."""
+    return "active_torque_nm" if "active_torque_nm" in torques else "muscle_torque_nm"
+
+
 def torques_figure(torques, submaximal=None, *, labels=KNEE_LABELS):
-    """Knee torque of every trial, per subject and angle, sub-maximal trials marked (paper's Fig. 9)."""
+    """The model's active torque of every trial (:func:`torque_column`), per subject and angle,
+    sub-maximal trials marked (paper's Fig. 9), the measured torque (plateau minus rest) as black
+    dots beside it when the study has one."""
     if not len(torques):
         return None
     method = torques["method"].iloc[0] if len(torques) else "static"
@@ -158,13 +168,17 @@ def torques_figure(torques, submaximal=None, *, labels=KNEE_LABELS):
             n = len(trials)
             xs = position + (np.arange(n) - (n - 1) / 2) * (0.8 / max(n, 1))
             colours = ["tab:red" if (r, int(t)) in flagged else "tab:blue" for r, t in zip(trials["recording"], trials["trial"])]
-            axis.bar(xs, trials["muscle_torque_nm"], width=0.8 / max(n, 1) * 0.9, color=colours)
+            axis.bar(xs, trials[torque_column(trials)], width=0.8 / max(n, 1) * 0.9, color=colours)
+            if "measured_torque_nm" in trials and trials["measured_torque_nm"].notna().any():
+                axis.plot(xs, trials["measured_torque_nm"], "o", color="k", ms=3)
         axis.set_xticks(range(len(angles)), [f"{a:g}°" for a in angles])
         axis.set_title(f"subject {subject}")
         axis.set_xlabel(f"{labels['angle'].removesuffix(' (deg)')}; trials left to right")
         axis.grid(axis="y", alpha=0.3)
     axes[0][0].set_ylabel(labels["torque"])
-    figure.suptitle(f"{labels['Torque']} per trial ({method}); red = flagged sub-maximal")
+    measured = "measured_torque_nm" in data and data["measured_torque_nm"].notna().any()
+    figure.suptitle(f"{labels['Torque']} per trial ({method}, the model's active torque"
+                    f"{'; dots: measured' if measured else ''}); red = flagged sub-maximal")
     return figure
 
 
@@ -335,10 +349,9 @@ def calibration_figure(predictions, fit=None):
     return figure
 
 
-def study_figures(tables: dict, extras: dict, *, config: dict) -> dict:
-    """Every figure of the report drawn from the run's tables and ``extras`` (the cut-off, the
-    stored leg document), by name."""
-    figures = {}
+def figure_builders(tables: dict, extras: dict, *, config: dict) -> dict:
+    """How to draw each figure of the report from the run's tables and ``extras`` (the cut-off,
+    the stored leg document): name -> a function returning a matplotlib Figure or None."""
     labels = task_labels(config)
     builders = {
         "spectrum": lambda: _spectrum(extras),
@@ -354,15 +367,131 @@ def study_figures(tables: dict, extras: dict, *, config: dict) -> dict:
         builders["calibration"] = lambda: calibration_figure(tables["calibration_predictions"], tables.get("calibration_fit"))
     if config["report"]["leg_picture"]:  # the leg about the knee; another joint's two segments
         builders["leg"] = lambda: leg_figure(extras.get("leg"))
-    for name, build in builders.items():
-        try:
-            figure = build()
-        except Exception as error:  # a figure that cannot be drawn leaves its section without it
-            logging.getLogger("synergysim.study").warning("figure %s not drawn: %s: %s", name, type(error).__name__, error)
-            figure = None
+    if "closed_loop_fit" in tables:
+        from synergysim.report.closed_loop_section import _figure_builders
+
+        builders.update(_figure_builders(tables))
+    return builders
+
+
+def _draw(name, build):
+    try:
+        return build()
+    except Exception as error:  # a figure that cannot be drawn leaves its section without it
+        logging.getLogger("synergysim.study").warning("figure %s not drawn: %s: %s", name, type(error).__name__, error)
+        return None
+
+
+def study_figures(tables: dict, extras: dict, *, config: dict) -> dict:
+    """Every figure of the report drawn from the run's tables and ``extras`` (the cut-off, the
+    stored leg document), by name."""
+    figures = {}
+    for name, build in figure_builders(tables, extras, config=config).items():
+        figure = _draw(name, build)
         if figure is not None:
             figures[name] = figure
     return figures
+
+
+class LazyFigures(Mapping):
+    """The report's figures (name -> matplotlib Figure), each drawn when it is first looked up
+    (:func:`figure_builders`): a run whose figures are drawn by the reader's browser pays
+    nothing for them. Iterating draws them all (a figure that draws as None is not listed)."""
+
+    def __init__(self, builders: dict):
+        self._builders, self._drawn = dict(builders), {}
+
+    def _figure(self, name):
+        if name not in self._drawn:
+            self._drawn[name] = _draw(name, self._builders[name])
+        return self._drawn[name]
+
+    def __getitem__(self, name):
+        if name not in self._builders or self._figure(name) is None:
+            raise KeyError(name)
+        return self._drawn[name]
+
+    def __iter__(self):
+        return iter([name for name in self._builders if self._figure(name) is not None])
+
+    def __len__(self):
+        return sum(1 for _ in self)
+
+
+#: The file formats :func:`write_figures` writes (``[report] figures``, ``synergysim report --figures``).
+FIGURE_FORMATS = ("png", "svg")
+
+
+def figure_bytes(figure, fmt: str, *, dpi: int = 80) -> bytes:
+    """The figure as ``fmt`` (``png``: :func:`figure_png`; ``svg``: text without fonts, so the file is small)."""
+    if fmt == "png":
+        return figure_png(figure, dpi=dpi)
+    if fmt != "svg":
+        raise ValueError(f"fmt must be one of {FIGURE_FORMATS}, got {fmt!r}")
+    import matplotlib
+
+    buffer = io.BytesIO()
+    with matplotlib.rc_context({"svg.fonttype": "none", "svg.hashsalt": "synergysim"}):  # the same figure, the same bytes
+        figure.savefig(buffer, format="svg", dpi=dpi, metadata={"Date": None})
+    return buffer.getvalue()
+
+
+def stored_extras(out) -> dict:
+    """What :func:`figure_builders` reads of ``extras``, from a run folder's files: ``extras.json``
+    (the cut-off), ``figures/spectrum.npz`` (the averaged spectrum and the cut-off heuristic's
+    histogram) and ``leg_geometry.json``."""
+    from pathlib import Path
+    from types import SimpleNamespace
+
+    from synergysim.report.figure_data import read_npz
+    from synergysim.report.results import read_document
+
+    out = Path(out)
+    extras = dict(read_document(out, "extras"))
+    extras["leg"] = read_document(out, "leg_geometry") or None
+    path = out / "figures" / "spectrum.npz"
+    spectrum = read_npz(path) if path.is_file() else None
+    if spectrum is not None and "bin_edges" in spectrum:
+        extras["cutoff"] = SimpleNamespace(**spectrum)  # what plot_spectrum_cutoff reads of a CutoffResult
+    elif spectrum is not None:
+        extras["spectrum"] = {k: spectrum[k] for k in ("frequencies_hz", "amplitude") if k in spectrum} or None
+        extras["cutoff_hz"] = None if not np.isfinite(spectrum["cutoff_hz"]) else float(spectrum["cutoff_hz"])
+    return extras
+
+
+def write_figures(out, fmt: str, *, dpi: int | None = None, tables: dict | None = None) -> set:
+    """Draw every figure of a run folder with matplotlib into ``OUT/figures/<name>.<fmt>`` and each
+    recording's localisation figure into ``OUT/figures/localisation/<recording>.<fmt>``, from what
+    the run stored (its tables, ``extras.json``, ``figures/spectrum.npz``, ``leg_geometry.json``,
+    ``figures/localisation/*.npz``); the figures of that format an earlier run left and this one
+    did not draw are removed. ``dpi`` the configuration's ``[report] dpi`` unless given. Returns
+    the paths written (an OSError when one cannot be written)."""
+    from pathlib import Path
+
+    from synergysim._atomic import atomic_write_bytes
+    from synergysim.report.figure_data import read_npz
+    from synergysim.report.results import read_document, read_tables
+
+    if fmt not in FIGURE_FORMATS:
+        raise InputError("--figures", f"unknown figure format {fmt!r}; use one of {', '.join(FIGURE_FORMATS)}")
+    out = Path(out)
+    config = read_document(out, "provenance").get("config", {})
+    dpi = int(config.get("report", {}).get("dpi", 80) if dpi is None else dpi)
+    tables = read_tables(out) if tables is None else tables
+    figures_dir = out / "figures"
+    written = set()
+    for name, build in figure_builders(tables, stored_extras(out), config=config).items():
+        figure = _draw(name, build)
+        if figure is not None:
+            written.add(atomic_write_bytes(figures_dir / f"{name}.{fmt}", figure_bytes(figure, fmt, dpi=dpi)))
+    kept = None
+    for path in sorted((figures_dir / "localisation").glob("*.npz")):
+        kept = trial_localisation_figure(read_npz(path), figure=kept)
+        written.add(atomic_write_bytes(path.with_suffix(f".{fmt}"), figure_bytes(kept, fmt, dpi=dpi)))
+    for old in figures_dir.rglob(f"*.{fmt}"):
+        if old not in written:
+            old.unlink()
+    return written
 
 
 def _spectrum(extras):
@@ -390,47 +519,46 @@ def leg_figure(leg: dict | None):
                           f"muscle torque {leg['muscle_torque_nm']:.0f} N·m (the strongest trial)")
 
 
-def trial_localisation_figure(recording, localisation, *, max_points: int = 2400, figure=None):
+def trial_localisation_figure(data: dict, *, figure=None):
     """The paper's Fig. 5 for one recording: summed activity spectrogram, activity curve with the
-    threshold, and the EMG with each trial's span (shaded) and centre (cross).
+    threshold, and the EMG with each trial's span (shaded) and centre (cross), drawn from the
+    recording's figure data (:func:`synergysim.report.figure_data.localisation_data`, or the
+    ``OUT/figures/localisation/<recording>.npz`` a run stored).
 
-    ``localisation`` is a :class:`synergysim.emg.trials.Localisation`; EMG in volts is drawn in mV,
-    as its envelope: the minimum and maximum of each of ``max_points / 2`` equal runs of samples
-    (1200 runs by default, two per pixel column of the 576-pixel-wide panel at the report's 80 dpi),
-    so the drawing looks like every sample drawn, peaks included, for a fraction of the points
-    (drawing time grows with the points). ``figure``: a Figure an earlier call returned, drawn again
-    for this recording (its data replaced, its axes kept: the same picture as a new Figure's), which
-    saves making the Figure and its axes when one figure per recording is written.
+    The EMG is drawn as the envelope the data keep (the minimum and maximum of each of 1200 runs
+    of samples, two per pixel column of the 576-pixel-wide panel at the report's 80 dpi), so the
+    drawing looks like every sample drawn, peaks included. ``figure``: a Figure an earlier call
+    returned, drawn again for this recording (its data replaced, its axes kept: the same picture
+    as a new Figure's), which saves making the Figure and its axes when one figure per recording
+    is written.
     """
     if figure is None:
         figure = _localisation_frame()
     else:
         _clear_localisation_frame(figure)
     axes = figure.axes
-    times, freqs = np.asarray(localisation.times_s), np.asarray(localisation.frequencies_hz)
-    power = np.asarray(localisation.spectrogram)
-    axes[0].imshow(10 * np.log10(power + np.finfo(float).tiny), origin="lower", aspect="auto", cmap="viridis",
+    times, freqs = np.asarray(data["curve_times_s"]), np.asarray(data["frequencies_hz"])
+    axes[0].imshow(np.asarray(data["spectrogram_db"]), origin="lower", aspect="auto", cmap="viridis",
                    extent=(times[0], times[-1], freqs[0], freqs[-1]), interpolation="nearest")
     axes[0].set_ylim(0, min(freqs.max(), 500))
     # titles at the top of their axes (y=1): the automatic placement only moves them off top ticks,
     # which these axes do not have, and costs a layout pass per draw
     axes[0].set_title("summed activity spectrogram (dB)", fontsize=9, y=1.0)
-    axes[1].plot(times, localisation.curve, lw=0.8)
-    axes[1].axhline(localisation.threshold, color="tab:red", ls="--", lw=0.8, label="threshold")
-    axes[1].set_title(f"activity curve (SNR {localisation.snr_db:.0f} dB)", fontsize=9, y=1.0)
+    axes[1].plot(times, data["curve"], lw=0.8)
+    axes[1].axhline(float(data["threshold"]), color="tab:red", ls="--", lw=0.8, label="threshold")
+    axes[1].set_title(f"activity curve (SNR {float(data['snr_db']):.0f} dB)", fontsize=9, y=1.0)
     axes[1].legend(fontsize=7, loc="upper right")
-    t, emg = _envelope(recording.times(), recording.emg, runs=max(1, max_points // 2))
-    for row, muscle in enumerate(recording.muscles):
-        axes[2].plot(t, emg[row] * 1e3, lw=0.4, label=muscle)
-    for trial in localisation.trials:
+    muscles = [str(m) for m in data["muscles"]]
+    for row, muscle in enumerate(muscles):
+        axes[2].plot(data["times_s"], data["emg_mv"][row], lw=0.4, label=muscle)
+    starts, ends, centres = (np.asarray(data[key], float) for key in ("start_s", "end_s", "centre_s"))
+    for start, end in zip(starts, ends):
         for axis in axes[1:]:
-            axis.axvspan(trial.start_s, trial.end_s, color="tab:orange", alpha=0.15)
-    if localisation.trials:  # one line of crosses (not one line per trial)
-        axes[2].plot([trial.centre_s for trial in localisation.trials], [0.0] * len(localisation.trials),
-                     ls="none", marker="x", color="k", ms=8, mew=2)
-    axes[2].legend(fontsize=6, ncol=len(recording.muscles), loc="upper right")
-    axes[2].set_title(f"EMG with the {len(localisation.trials)} trials found (spans shaded, centres x)", fontsize=9,
-                      y=1.0)
+            axis.axvspan(start, end, color="tab:orange", alpha=0.15)
+    if len(centres):  # one line of crosses (not one line per trial)
+        axes[2].plot(centres, np.zeros(len(centres)), ls="none", marker="x", color="k", ms=8, mew=2)
+    axes[2].legend(fontsize=6, ncol=max(1, len(muscles)), loc="upper right")
+    axes[2].set_title(f"EMG with the {len(centres)} trials found (spans shaded, centres x)", fontsize=9, y=1.0)
     return figure
 
 
@@ -462,18 +590,3 @@ def _clear_localisation_frame(figure) -> None:
         axis.set_prop_cycle(None)  # the muscles' colours start again from the first
         axis.set_autoscale_on(True)
         axis.relim()
-
-
-def _envelope(times: np.ndarray, data: np.ndarray, *, runs: int) -> tuple[np.ndarray, np.ndarray]:
-    """``data`` (channels x samples) drawn as its envelope: for each of ``runs`` runs of (nearly)
-    equal length, the run's minimum at its first sample time and its maximum at its last. Data
-    with no more than ``2 * runs`` samples are returned as they are."""
-    n = data.shape[1]
-    if n <= 2 * runs:
-        return times, data
-    starts = np.linspace(0, n, runs + 1).astype(int)[:-1]
-    stops = np.append(starts[1:], n) - 1
-    envelope = np.empty((data.shape[0], runs, 2))
-    envelope[..., 0] = np.minimum.reduceat(data, starts, axis=1)
-    envelope[..., 1] = np.maximum.reduceat(data, starts, axis=1)
-    return np.column_stack([times[starts], times[stops]]).ravel(), envelope.reshape(data.shape[0], -1)

@@ -1,8 +1,13 @@
-"""OUT/report.html: one self-contained page (figures embedded as base64 PNG) from a run's stored results.
+"""OUT/report.html: one self-contained page from a run's stored results, that works offline.
 
-The report reads only what the run wrote (tables, ``figures/``, ``extras.json``,
-``provenance.json``; see :mod:`synergysim.report.results`); it recomputes nothing, so
-``write_report(out)`` can be run again on an old folder. Sections mirror the results of Feldotto et al. (2022).
+The report reads only what the run wrote (tables, ``figures/`` with each recording's localisation
+data, ``extras.json``, ``provenance.json``, ``leg_geometry.json``; see
+:mod:`synergysim.report.results`); it recomputes nothing, so ``write_report(out)`` can be run again
+on an old folder. Its charts (trial localisation, spectrum, activations, correlations, torques,
+natural vs evolved, similarity, synergies) are drawn by the reader's browser from the figures'
+data in the page (:mod:`synergysim.report.charts`, on the vendored uPlot); the leg picture and the
+calibration figure are embedded as PNG (the run's file when it wrote one, else drawn here).
+Sections mirror the results of Feldotto et al. (2022).
 """
 
 from __future__ import annotations
@@ -26,6 +31,8 @@ img{max-width:100%;height:auto;display:block;margin:.5em 0}
 nav a{margin-right:.8em}.note{color:#666;font-size:.9em}.bad{color:#b00020;font-weight:600}.ok{color:#0a7a28;font-weight:600}
 details{margin:.4em 0}summary{cursor:pointer}pre{background:#f7f7f7;padding:.6em;overflow:auto;font-size:.8em}
 .scroll{overflow-x:auto}.grid{display:grid;grid-template-columns:repeat(auto-fill,minmax(240px,1fr));gap:.8em}.kv td{text-align:left}
+.chart{margin:.5em 0}.chart-panel{display:inline-block;vertical-align:top;margin:0 .6em .6em 0}.chart-title{font-size:.85em;font-weight:600;margin:.3em 0 0}
+.uplot .u-legend{font-size:.78em;text-align:left}
 """
 
 SECTIONS = (
@@ -49,45 +56,41 @@ def _image(path: Path, alt: str) -> str:
     return f'<img src="data:image/png;base64,{data}" alt="{html.escape(alt)}">'
 
 
-#: Thumbnails of the localisation figures past ``[report] localisation_figures``: width in pixels
-#: and palette colours (about 30 kB each instead of about 165 kB, so a 68-recording report stays
-#: far under 10 MB).
-THUMBNAIL_WIDTH, THUMBNAIL_COLOURS = 480, 64
+def _figure(out: Path, name: str, alt: str, draw=None) -> str:
+    """A PNG figure in the page: the run's ``figures/<name>.png`` when it wrote one, else ``draw()``
+    (a matplotlib Figure, or None) drawn now and embedded (no file written)."""
+    path = out / "figures" / f"{name}.png"
+    if path.exists():
+        return _image(path, alt)
+    figure = draw() if draw is not None else None
+    if figure is None:
+        return '<p class="note">(no figure: this stage produced no result)</p>'
+    from synergysim.report.figures import figure_png
+
+    data = base64.b64encode(figure_png(figure)).decode("ascii")
+    return f'<img src="data:image/png;base64,{data}" alt="{html.escape(alt)}">'
 
 
-def _thumbnail_png(path: Path, *, width: int = THUMBNAIL_WIDTH, colours: int = THUMBNAIL_COLOURS) -> bytes:
-    """The PNG at ``path`` scaled down to ``width`` pixels (never up) with a palette of ``colours``
-    (deterministic: the same file gives the same bytes). Pillow comes with matplotlib; its fast
-    octree palette and a plain save take a third of the time of median cut and ``optimize``, for
-    smaller files on these plots (benchmarks/README.md, "Report")."""
-    import io
-
-    from PIL import Image
-
-    with Image.open(path) as image:
-        small = image.convert("RGB")
-    if small.width > width:
-        small = small.resize((width, max(1, round(small.height * width / small.width))), Image.Resampling.LANCZOS)
-    buffer = io.BytesIO()
-    small.quantize(colors=colours, method=Image.Quantize.FASTOCTREE).save(buffer, format="PNG")
-    return buffer.getvalue()
+def _chart(kind: str, data, key: str | None = None) -> str:
+    """A figure the page's script draws (:mod:`synergysim.report.charts`) when its data exist."""
+    if data is None:
+        return '<p class="note">(no figure: this stage produced no result)</p>'
+    attribute = "" if key is None else f' data-key="{html.escape(key, quote=True)}"'
+    return f'<div class="chart" data-chart="{kind}"{attribute}></div>'
 
 
-def _thumbnail_link(out: Path, path: Path, alt: str) -> str:
-    """A thumbnail embedded in the page, linked to the full figure (a path relative to ``out``)."""
-    data = base64.b64encode(_thumbnail_png(path)).decode("ascii")
+def _figure_files(out: Path, folder: str | None) -> str:
+    """Links to the figure files (PNG/SVG, ``[report] figures`` or ``synergysim report --figures``)
+    in ``OUT/figures`` (``folder`` a subfolder, or the study figures), when there are any."""
     from urllib.parse import quote
 
-    target = html.escape(quote(path.relative_to(out).as_posix()), quote=True)
-    return (f'<a href="{target}"><img src="data:image/png;base64,{data}" alt="{html.escape(alt)} (thumbnail)"></a>'
-            f'<p class="note">Thumbnail; the full figure: <code>{html.escape(path.relative_to(out).as_posix())}</code>.</p>')
-
-
-def _figure(out: Path, name: str, alt: str) -> str:
-    path = out / "figures" / f"{name}.png"
-    if not path.exists():
-        return '<p class="note">(no figure: this stage produced no result)</p>'
-    return _image(path, alt)
+    where = out / "figures" if folder is None else out / "figures" / folder
+    files = sorted(p for p in where.glob("*") if p.suffix in (".png", ".svg")) if where.is_dir() else []
+    if not files:
+        return ""
+    links = ", ".join(f'<a href="{html.escape(quote(p.relative_to(out).as_posix()), quote=True)}">{html.escape(p.name)}</a>'
+                      for p in files)
+    return f'<details><summary>Figure files ({len(files)})</summary><p class="note">{links}</p></details>'
 
 
 def _table(frame: pd.DataFrame | None, *, max_rows: int = 60, float_format="{:.3g}".format) -> str:
@@ -181,7 +184,10 @@ def _calibration_section(out: Path, tables: dict, extras: dict, config: dict) ->
     for subject, reason in sorted(info.get("failures", {}).items()):
         parts.append(f'<p class="bad">Subject {html.escape(str(subject))} not calibrated (generic model): '
                      f"{html.escape(str(reason))}</p>")
-    parts.append(_figure(out, "calibration", "measured vs predicted torque"))
+    from synergysim.report.figures import calibration_figure
+
+    parts.append(_figure(out, "calibration", "measured vs predicted torque",
+                         lambda: calibration_figure(tables.get("calibration_predictions"), tables.get("calibration_fit"))))
     if len(fit):
         shown = fit.drop(columns=["osim"], errors="ignore")
         parts.append("<h3>Fit, cross-validation and the uncalibrated model</h3><p>R², RMSE (N·m and % of the subject's "
@@ -284,6 +290,15 @@ def write_report(out) -> Path:
     get = lambda name: tables.get(name, empty)  # noqa: E731
     recordings, trials, failures = get("recordings"), get("trials"), get("failures")
     activations, torques, comparison = get("activations"), get("torques"), get("comparison")
+    from synergysim.report import charts
+    from synergysim.report.figure_data import read_npz
+    from synergysim.report.figures import leg_figure, task_labels
+
+    stored = sorted((out / "figures" / "localisation").glob("*.npz")) if (out / "figures" / "localisation").exists() else []
+    spectrum_path = out / "figures" / "spectrum.npz"
+    figure_data = charts.chart_data(tables, spectrum=read_npz(spectrum_path) if spectrum_path.is_file() else None,
+                                    localisation={path.stem.replace("__", "/"): read_npz(path) for path in stored},
+                                    labels=task_labels(config), config=config)
     body = []
     body.append("<h1>synergysim study report</h1>")
     body.append(f'<p class="note">Study <code>{html.escape(str(extras.get("study", provenance.get("study", ""))))}</code>, '
@@ -327,63 +342,63 @@ def write_report(out) -> Path:
     # trial localisation
     body.append('<h2 id="trials">Trial localisation</h2><p>Summed activity spectrogram, activity curve with the '
                 'SNR threshold, and the EMG with each trial\'s span and centre (the paper\'s Fig. 5).</p>')
-    localisation = sorted((out / "figures" / "localisation").glob("*.png")) if (out / "figures" / "localisation").exists() else []
     inline = int(config.get("report", {}).get("localisation_figures", 4))
-    for index, path in enumerate(localisation):
-        name = path.stem.replace("__", "/")
+    if stored:
+        body.append('<p class="note">Drag across a panel to zoom in on a stretch of the recording (its three panels '
+                    'follow), double-click to zoom out; the legend gives the values under the cursor.</p>')
+    for index, name in enumerate(figure_data["localisation"]):
+        chart = _chart("localisation", figure_data["localisation"][name], name)
         if index < inline:
-            body.append(f"<h3>{html.escape(name)}</h3>{_image(path, f'trial localisation of {name}')}")
-        else:  # a thumbnail linking to the full figure in OUT/figures, so the page grows slowly with the study
-            body.append(f"<details><summary>{html.escape(name)}</summary>"
-                        + _thumbnail_link(out, path, f"trial localisation of {name}") + "</details>")
+            body.append(f"<h3>{html.escape(name)}</h3>{chart}")
+        else:  # drawn when opened, so a large study's page opens fast
+            body.append(f"<details><summary>{html.escape(name)}</summary>{chart}</details>")
+    body.append(_figure_files(out, "localisation"))
     body.append(_trial_sources(recordings))
     if trials is not None and not trials.empty:
         body.append("<details><summary>All trials found</summary>" + _table(trials, max_rows=2000) + "</details>")
 
-    body.append(f'<h2 id="spectrum">Spectrum and cut-off</h2>{_figure(out, "spectrum", "averaged spectrum with cut-off")}')
+    body.append(f'<h2 id="spectrum">Spectrum and cut-off</h2>{_chart("spectrum", figure_data["spectrum"])}')
     if not activations.empty:
         summary = (activations.groupby(["subject", "knee_angle_deg", "muscle"], sort=True)["activation"]
                    .agg(["mean", "std", "count"]).reset_index())
     else:
         summary = empty
     body.append('<h2 id="activations">Activations per muscle, angle and subject</h2>'
-                f'{_figure(out, "activations", "activations per muscle")}'
+                '<p>Each subject\'s mean activation over its trials at each angle (± sd in the legend).</p>'
+                f'{_chart("activations", figure_data["activations"])}'
                 f'<details><summary>Mean activation per subject, angle and muscle</summary>{_table(summary, max_rows=1000)}</details>'
                 + _clipping(get("clipping"), extras, config))
     body.append('<h2 id="correlations">Muscle-angle correlations</h2><p>Pearson correlation of each muscle\'s activation '
                 'with knee angle, per subject and pooled (the paper\'s Fig. 8: quadriceps negative).</p>'
-                f'{_figure(out, "correlations", "muscle-angle correlations")}{_table(get("correlations"))}')
+                f'{_chart("correlations", figure_data["correlations"])}{_table(get("correlations"))}')
     flagged = get("submaximal")
     if "submaximal" in flagged:
         flagged = flagged[flagged["submaximal"].astype(bool)]
     body.append(f'<h2 id="torques">{html.escape(joint.capitalize())} torque per trial</h2><p>The {html.escape(task_line)}; '
-                'the torque of each trial\'s activations on the '
-                'model; trials well below the subject\'s others at the same angle are flagged sub-maximal (the paper\'s Fig. 9).</p>'
-                f'{_figure(out, "torques", f"{joint} torque per trial")}<h3>Flagged sub-maximal trials</h3>{_table(flagged)}'
+                'the model\'s active torque of each trial\'s activations (<code>active_torque_nm</code>: its torque minus '
+                'the model\'s at rest in the same posture, like a dynamometer\'s plateau minus rest), the measured '
+                'torque as black dots when the study has one; trials well below the subject\'s others at the same angle '
+                'are flagged sub-maximal (red; the paper\'s Fig. 9). Hover a trial for its values.</p>'
+                f'{_chart("torques", figure_data["torques"])}<h3>Flagged sub-maximal trials</h3>{_table(flagged)}'
                 f'<details><summary>All torques</summary>{_table(torques, max_rows=2000)}</details>')
     body.append(_calibration_section(out, tables, extras, config))
-    if not comparison.empty:
-        share = "quadriceps_share" if "quadriceps_share_natural" in comparison else "agonist_share"
-        similarity = comparison.groupby(["subject", "knee_angle_deg"], sort=True).agg(
-            trials=("trial", "count"), torque_error_pct_max=("torque_error_pct", "max"),
-            cosine_mean=("cosine_similarity", "mean"), pearson_mean=("pearson_r", "mean"),
-            **{f"{share}_natural": (f"{share}_natural", "mean"),
-               f"{share}_evolved": (f"{share}_evolved", "mean")}).reset_index()
-    else:
-        similarity = empty
+    similarity = charts.similarity_table(comparison)
     body.append('<h2 id="evolved">Natural vs evolved patterns</h2><p>Patterns found by the solver that produce each '
                 f'trial\'s {html.escape(joint)} torque, beside the EMG-derived one (the paper\'s Figs. 10-11).</p>'
-                f'{_figure(out, "natural_vs_evolved", "natural vs evolved")}{_figure(out, "similarity", "similarity")}'
+                f'{_chart("natural_vs_evolved", figure_data["natural_vs_evolved"])}'
+                '<p>Mean similarity of the natural and evolved patterns per subject and angle (the table below).</p>'
+                f'{_chart("similarity", figure_data["similarity"])}'
                 f'{_table(similarity)}')
-    body.append(f'<h2 id="synergies">Synergies and VAF</h2>{_figure(out, "synergies", "synergies")}'
+    body.append(f'<h2 id="synergies">Synergies and VAF</h2>{_chart("synergies", figure_data["synergies"])}'
                 f'<details><summary>Synergy weights</summary>{_table(get("synergies"), max_rows=500)}</details>')
     if "closed_loop_fit" in tables:  # the [closed_loop] stage's section, only when the run has it
         from synergysim.report.closed_loop_section import closed_loop_section
         body.append(closed_loop_section(out, tables, config, dpi=int(config.get("report", {}).get("dpi", 80))))
+    leg = (lambda: leg_figure(read_document(out, "leg_geometry") or None)) if config.get("report", {}).get("leg_picture", True) else None
     if joint == "knee":
-        body.append(f'<h2 id="leg">The leg</h2>{_figure(out, "leg", "leg picture")}' + _muscle_map(provenance.get("model")))
+        body.append(f'<h2 id="leg">The leg</h2>{_figure(out, "leg", "leg picture", leg)}' + _muscle_map(provenance.get("model")))
     else:  # another joint: the segment picture of the strongest trial, the model and its map
-        body.append(f'<h2 id="leg">The model</h2>{_figure(out, "leg", "segment picture")}'
+        body.append(f'<h2 id="leg">The model</h2>{_figure(out, "leg", "segment picture", leg)}'
                     + _muscle_map(provenance.get("model")))
     body.append('<h2 id="failures">Failures</h2>' + (
         '<p class="ok">None: every recording was read and analysed.</p>' if failures.empty else _table(failures, max_rows=1000)))
@@ -395,7 +410,11 @@ def write_report(out) -> Path:
                 + "<details><summary>Input files (sha256)</summary>"
                 + _table(pd.DataFrame(sorted(provenance.get("inputs", {}).get("files", {}).items()), columns=["file", "sha256"]), max_rows=5000)
                 + "</details>")
+    body.append(_figure_files(out, None))
+    style, script = charts.chart_script()
+    body.append(f'<script type="application/json" id="synergysim-figure-data">{charts.page_json(figure_data)}</script>'
+                f"<script>{script}</script>")
     page = ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
             "<link rel=\"icon\" href=\"data:,\"><meta name=\"viewport\" content=\"width=device-width,initial-scale=1\">"
-            f"<title>synergysim report</title><style>{_CSS}</style></head><body>\n" + "\n".join(body) + "\n</body></html>\n")
+            f"<title>synergysim report</title><style>{style}{_CSS}</style></head><body>\n" + "\n".join(body) + "\n</body></html>\n")
     return atomic_write_text(out / "report.html", page)

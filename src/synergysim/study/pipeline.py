@@ -18,6 +18,7 @@ import pandas as pd
 
 from synergysim.errors import InputError
 from synergysim.study import stages
+from synergysim.report.figure_data import localisation_file_name, localisation_npz
 from synergysim.study.calibration import calibration_mode, tables as calibration_tables
 from synergysim.study.config import section_hash
 from synergysim.study.executors import run_units, study_unit
@@ -199,7 +200,7 @@ def run_pipeline(root, relative, hashes, config, *, executor, cache, progress, c
         "spectrum": activations.get("spectrum"),
         "cutoff": activations.get("cutoff"),
         "quality": activations.get("quality"),
-        "localisation_png": {rel: v.get("localisation_png") for rel, v in good.items()},
+        "localisation_data": {rel: v.get("localisation_data") for rel, v in good.items()},
         "study": str(root),
         "notes": notes,
         "activation_notes": activations["notes"],
@@ -249,28 +250,23 @@ def _calibrated_models(calibration, model_options: dict, folder: Path) -> dict[s
 def _recording_keeper(out):
     """What the run holds of a recording unit: its activity share without the feature curves
     (read back from the cache once the cut-off is known) and, with an output folder, its
-    localisation figure written to ``OUT/figures/localisation/`` (its path held, not its bytes)."""
+    localisation figure's data written to ``OUT/figures/localisation/`` (its path held, not its arrays)."""
     def keep(rel, value):
         parts = []
         for part in value.get("recordings") or []:
             part = dict(part)
             if "activity" in part:
                 part["activity"] = stages.light_activity(part["activity"])
-            if out is not None and part.get("localisation_png"):
-                part["localisation_png"] = atomic_write_bytes(out / "figures" / "localisation" / localisation_png_name(part["id"]),
-                                                              part["localisation_png"])
+            if out is not None and part.get("localisation_data"):
+                part["localisation_data"] = atomic_write_bytes(out / "figures" / "localisation" / localisation_file_name(part["id"]),
+                                                               localisation_npz(part["localisation_data"]))
             parts.append(part)
         value = {**value, "recordings": parts} if parts else value
-        if len(parts) == 1 and "localisation_png" in value:
-            value["localisation_png"] = parts[0].get("localisation_png")
+        if len(parts) == 1 and "localisation_data" in value:
+            value["localisation_data"] = parts[0].get("localisation_data")
         return value
 
     return keep
-
-
-def localisation_png_name(recording: str) -> str:
-    """The file name of a recording's localisation figure (``OUT/figures/localisation/<name>``)."""
-    return recording.replace("/", "__") + ".png"
 
 
 def _trial_keeper(out, stems):

@@ -20,7 +20,7 @@ from synergysim.study import stages
 from synergysim.study.calibration import CALIBRATION_TABLES
 from synergysim.study.config import as_config, to_toml
 from synergysim.study.executors import MemoryCache, make_executor
-from synergysim.study.pipeline import localisation_png_name, run_pipeline
+from synergysim.study.pipeline import run_pipeline
 from synergysim.study.progress import Progress
 from synergysim.study.provenance import build_provenance, utc_now
 from synergysim.study.store import (
@@ -39,7 +39,8 @@ class StudyResult:
 
     ``tables``: name -> DataFrame (``recordings``, ``trials``, ``activations``, ``torques``,
     ``torque_muscles``, ``evolved``, ``comparison``, ``correlations``, ``synergies``,
-    ``submaximal``, ``failures``); ``figures``: name -> matplotlib Figure; ``out`` the output
+    ``submaximal``, ``failures``); ``figures``: name -> matplotlib Figure (each drawn when first
+    looked up, :class:`~synergysim.report.figures.LazyFigures`); ``out`` the output
     folder (None when run without one); ``exit_code`` 0 or 3 (some recordings failed).
     """
 
@@ -167,15 +168,11 @@ def run_study(path, config=None, *, out=None, workers=None, scheduler=None, resu
     return result
 
 
-def _study_figures(tables, extras, config) -> dict:
-    """The report's figures of the run (matplotlib Figures by name)."""
-    from synergysim.report.figures import study_figures
+def _study_figures(tables, extras, config):
+    """The report's figures of the run (matplotlib Figures by name, each drawn when first looked up)."""
+    from synergysim.report.figures import LazyFigures, figure_builders
 
-    figures = study_figures(tables, extras, config=config)
-    if "closed_loop_fit" in tables:
-        from synergysim.report.closed_loop_section import closed_loop_figures
-        figures.update(closed_loop_figures(tables))
-    return figures
+    return LazyFigures(figure_builders(tables, extras, config=config))
 
 
 def _input_hash(path: Path) -> str:
@@ -196,7 +193,8 @@ def _write_outputs(out: Path, result: StudyResult) -> Path:
     """Tables, figures, OpenSim files, the leg geometry, config, provenance and the report, each
     written atomically."""
     from synergysim.report import write_report
-    from synergysim.report.figures import figure_png
+    from synergysim.report.figure_data import localisation_file_name, localisation_npz, spectrum_data
+    from synergysim.report.figures import write_figures
 
     for name, table in result.tables.items():
         write_table(out, name, table)
@@ -209,17 +207,17 @@ def _write_outputs(out: Path, result: StudyResult) -> Path:
             old.unlink()
     figures_dir = out / "figures"
     figures_dir.mkdir(exist_ok=True)
-    dpi = int(result.config["report"]["dpi"])
-    written = set()
-    for name, figure in result.figures.items():
-        written.add(atomic_write_bytes(figures_dir / f"{name}.png", figure_png(figure, dpi=dpi)))
-    for rel, png in result.extras.get("localisation_png", {}).items():  # bytes, or the file the run wrote
-        if isinstance(png, Path):
-            written.add(png)
-        elif png:
-            written.add(atomic_write_bytes(figures_dir / "localisation" / localisation_png_name(rel), png))
-    for old in figures_dir.rglob("*.png"):  # figures of an earlier run in this folder that this run did not draw
-        if old not in written:
+    written = set()  # the figures' data (the report's browser figures draw them)
+    for rel, data in result.extras.get("localisation_data", {}).items():  # arrays, or the file the run wrote
+        if isinstance(data, Path):
+            written.add(data)
+        elif data:
+            written.add(atomic_write_bytes(figures_dir / "localisation" / localisation_file_name(rel), localisation_npz(data)))
+    spectrum = spectrum_data(result.extras)
+    if spectrum is not None:
+        written.add(atomic_write_bytes(figures_dir / "spectrum.npz", localisation_npz(spectrum)))
+    for old in [*figures_dir.rglob("*.npz"), *figures_dir.rglob("*.png"), *figures_dir.rglob("*.svg")]:
+        if old not in written:  # an earlier run's in this folder (figure files: drawn again below on request)
             old.unlink()
     opensim_dir = out / "opensim"
     written_files = {data if isinstance(data, Path) else atomic_write_bytes(opensim_dir / name, data)
@@ -237,4 +235,6 @@ def _write_outputs(out: Path, result: StudyResult) -> Path:
     atomic_write_json(out / "extras.json", extras)
     atomic_write_text(out / "config.toml", to_toml(result.config))
     atomic_write_json(out / "provenance.json", result.provenance)
+    if result.config["report"]["figures"] != "browser":  # PNG or SVG files on request, from what was stored
+        write_figures(out, result.config["report"]["figures"], tables=result.tables)
     return write_report(out)

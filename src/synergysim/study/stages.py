@@ -10,7 +10,7 @@ Units and what they depend on:
 
 - **recording unit** (per input file): read (every sheet of a workbook is a recording of its own,
   ``file.xlsx[Sheet]``), place it in the study (subject, angle, position), localise the trials,
-  draw the localisation figure, and take the recording's share of the activations (its channels'
+  keep the localisation figure's data, and take the recording's share of the activations (its channels'
   quality, its share of the averaged spectrum, each trial's features or what gives them at any
   cut-off: :func:`synergysim.emg.activations.recording_activity`); depends on the file's bytes and
   the ``reading``, ``trials``, ``activations`` sections. The signal is read once and not kept.
@@ -29,7 +29,6 @@ Units and what they depend on:
 from __future__ import annotations
 
 import tempfile
-import threading
 import time
 import zlib
 from pathlib import Path
@@ -259,9 +258,8 @@ def _input_error(error: InputError | OSError, path) -> InputError:
 
 def recording_config(config: dict) -> dict:
     """The sections of a run's configuration the recording unit depends on (``reading``,
-    ``trials``, ``activations`` and the report's ``dpi``)."""
-    return {"reading": config["reading"], "trials": config["trials"], "activations": config["activations"],
-            "report": {"dpi": config["report"]["dpi"]}}
+    ``trials``, ``activations``)."""
+    return {"reading": config["reading"], "trials": config["trials"], "activations": config["activations"]}
 
 
 def recording_unit(path: str, root: str, config: dict) -> dict:
@@ -270,9 +268,9 @@ def recording_unit(path: str, root: str, config: dict) -> dict:
 
     Returns ``{"recordings": [part, ...], "seconds"}``, one part per recording of the file (one per
     sheet of a workbook, :func:`read_study_file`): ``{"id", "recording": row, "trials": [rows],
-    "localisation_png": bytes | None, "warnings": [...], "notes": [...]}`` or ``{"id", "failure":
+    "localisation_data": dict, "warnings": [...], "notes": [...]}`` or ``{"id", "failure":
     {"stage", "reason"}}``; with ``"trials"`` every trial row of the file's recordings and, for a
-    file of one recording, its ``"recording"`` row and ``"localisation_png"`` (the flat form a caller
+    file of one recording, its ``"recording"`` row and ``"localisation_data"`` (the flat form a caller
     of single-recording files reads). ``{"failure": ...}`` (with the parts) when no recording of the
     file can be analysed, ``{"failure": ...}`` alone when the file cannot be read.
     """
@@ -293,13 +291,13 @@ def recording_unit(path: str, root: str, config: dict) -> dict:
         return {"failure": parts[0]["failure"], "recordings": parts}
     value = {"recordings": parts, "trials": [row for part in done for row in part["trials"]]}
     if len(parts) == 1:
-        value.update(recording=parts[0]["recording"], localisation_png=parts[0]["localisation_png"])
+        value.update(recording=parts[0]["recording"], localisation_data=parts[0]["localisation_data"])
     return {**value, "seconds": time.perf_counter() - started}
 
 
 def _recording_part(rid: str, recording, path: Path, root: Path, config: dict) -> dict:
     """One recording's rows: its trials localised (from the EMG, else events or the torque/force
-    channel, ``localised_from``), its warnings, the localisation figure."""
+    channel, ``localised_from``), its warnings, the localisation figure's data."""
     try:
         from synergysim.emg.trials import locate_recording_activity
 
@@ -310,7 +308,9 @@ def _recording_part(rid: str, recording, path: Path, root: Path, config: dict) -
             raise InputError(path, reason)
     except InputError as error:
         return _failure("trials", error)
-    png = _localisation_png(recording, localisation, dpi=int(config["report"]["dpi"]))  # a figure that fails is a bug
+    from synergysim.report.figure_data import localisation_data
+
+    figure_data = localisation_data(recording, localisation)  # the figure's data (the reader's browser draws it)
     warnings = recording.warnings
     row = {
         "recording": rid,
@@ -341,7 +341,7 @@ def _recording_part(rid: str, recording, path: Path, root: Path, config: dict) -
         activity = recording_activity(recording, rid, trials, config["activations"])
     except InputError as error:
         return _failure("activations", error)
-    return {"recording": row, "trials": trial_rows, "localisation_png": png, "warnings": warnings,
+    return {"recording": row, "trials": trial_rows, "localisation_data": figure_data, "warnings": warnings,
             "notes": list(localisation.notes), "activity": activity}
 
 
@@ -392,20 +392,6 @@ def _measured_rows(recording, trials) -> list[dict]:
     except InputError:
         return [{"measured_torque_nm": float("nan"), "torque_flags": "unmeasured"} for _ in trials]
     return [rows.get(int(t.index), {}) for t in trials]
-
-
-#: One localisation Figure per thread, drawn again for each recording (cheaper than a new one).
-_FIGURES = threading.local()
-
-
-def _localisation_png(recording, localisation, *, dpi: int) -> bytes | None:
-    from synergysim.report.figures import figure_png, trial_localisation_figure
-
-    kept, _FIGURES.localisation = getattr(_FIGURES, "localisation", None), None  # a failed drawing is not reused
-    figure = trial_localisation_figure(recording, localisation, figure=kept)
-    png = figure_png(figure, dpi=dpi)
-    _FIGURES.localisation = figure
-    return png
 
 
 def study_activations(activities: list, config: dict, *, where="study", full_activity=None) -> dict:

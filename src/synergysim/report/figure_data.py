@@ -1,0 +1,136 @@
+"""The compact data the report's figures are drawn from, as a run stores it (no pickle).
+
+A run keeps, per recording, what its trial-localisation figure (the paper's Fig. 5) shows and no
+more: the EMG as its min/max envelope at screen resolution (:data:`ENVELOPE_RUNS` runs of
+samples, two points each, in mV), the activity curve with its threshold, the summed activity
+spectrogram in dB (frequencies up to :data:`SPECTROGRAM_MAX_HZ`) and each trial's span and
+centre: ``OUT/figures/localisation/<recording>.npz`` (:func:`localisation_npz`), tens of kB
+where the recording is megabytes. The study's averaged spectrum (the paper's Fig. 6) is
+``OUT/figures/spectrum.npz``. The other figures are drawn from the run's tables.
+
+The HTML report draws every figure from these in the reader's browser
+(:mod:`synergysim.report.charts`); :func:`synergysim.report.figures.write_figures` draws the
+same with matplotlib as PNG or SVG files on request.
+"""
+
+from __future__ import annotations
+
+import io
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from synergysim.errors import InputError
+
+__all__ = ["ENVELOPE_RUNS", "SPECTROGRAM_MAX_HZ", "localisation_data", "localisation_npz", "read_npz",
+           "localisation_file_name", "spectrum_data", "envelope"]
+
+#: Runs of samples the EMG envelope keeps per recording (each run's minimum and maximum, two
+#: points): two points per pixel column of a 1200-pixel-wide figure, so the drawing looks like
+#: every sample drawn, peaks included.
+ENVELOPE_RUNS = 1200
+#: The spectrogram kept up to this frequency (the figure's axis; surface EMG's power lies below
+#: about 500 Hz, Merletti & Parker 2004, ch. 4).
+SPECTROGRAM_MAX_HZ = 500.0
+
+
+def envelope(times: np.ndarray, data: np.ndarray, *, runs: int) -> tuple[np.ndarray, np.ndarray]:
+    """``data`` (channels x samples) as its envelope: for each of ``runs`` runs of (nearly) equal
+    length, the run's minimum at its first sample time and its maximum at its last. Data with no
+    more than ``2 * runs`` samples are returned as they are."""
+    n = data.shape[1]
+    if n <= 2 * runs:
+        return times, data
+    starts = np.linspace(0, n, runs + 1).astype(int)[:-1]
+    stops = np.append(starts[1:], n) - 1
+    pair = np.empty((data.shape[0], runs, 2), dtype=data.dtype)
+    pair[..., 0] = np.minimum.reduceat(data, starts, axis=1)
+    pair[..., 1] = np.maximum.reduceat(data, starts, axis=1)
+    return np.column_stack([times[starts], times[stops]]).ravel(), pair.reshape(data.shape[0], -1)
+
+
+def localisation_data(recording, localisation, *, runs: int = ENVELOPE_RUNS) -> dict:
+    """What one recording's localisation figure shows, as arrays (a dict the unit cache and
+    :func:`localisation_npz` store).
+
+    ``recording`` a :class:`~synergysim.recording.Recording` (EMG in volts), ``localisation`` its
+    :class:`~synergysim.emg.trials.Localisation`. Keys: ``muscles`` (str), ``times_s`` and
+    ``emg_mv`` (muscles x points: the envelope, :func:`envelope`, in mV), ``curve_times_s``,
+    ``curve`` (summed power) and ``threshold``, ``snr_db``, ``frequencies_hz`` and
+    ``spectrogram_db`` (frequencies x times, ``10 log10`` of the summed power), ``trial``,
+    ``start_s``, ``end_s``, ``centre_s`` (one per trial), ``method`` (``localised_from``).
+    """
+    times, emg = envelope(recording.times(), np.asarray(recording.emg, float), runs=max(1, runs))
+    freqs = np.asarray(localisation.frequencies_hz, float)
+    keep = freqs <= SPECTROGRAM_MAX_HZ
+    power = np.asarray(localisation.spectrogram, float)[keep]
+    trials = list(localisation.trials)
+    return {
+        "muscles": np.array(list(recording.muscles), dtype=str),
+        "times_s": np.asarray(times, float),
+        "emg_mv": (emg * 1e3).astype(np.float32),
+        "curve_times_s": np.asarray(localisation.times_s, float),
+        "curve": np.asarray(localisation.curve, float),
+        "threshold": np.float64(localisation.threshold),
+        "snr_db": np.float64(localisation.snr_db),
+        "frequencies_hz": freqs[keep],
+        "spectrogram_db": (10 * np.log10(power + np.finfo(float).tiny)).astype(np.float32),
+        "trial": np.array([int(t.index) for t in trials], dtype=np.int64),
+        "start_s": np.array([t.start_s for t in trials], dtype=float),
+        "end_s": np.array([t.end_s for t in trials], dtype=float),
+        "centre_s": np.array([t.centre_s for t in trials], dtype=float),
+        "method": np.array(str(localisation.method)),
+    }
+
+
+def localisation_file_name(recording: str) -> str:
+    """The file name of a recording's figure data (``OUT/figures/localisation/<name>.npz``); its
+    PNG or SVG, on request, has the same stem."""
+    return recording.replace("/", "__") + ".npz"
+
+
+def localisation_npz(data: dict) -> bytes:
+    """``data`` (:func:`localisation_data`, or any dict of arrays) as compressed ``.npz`` bytes
+    (numeric and string arrays only: read back without pickle, :func:`read_npz`)."""
+    buffer = io.BytesIO()
+    arrays = {key: np.asarray(value) for key, value in data.items()}
+    for key, value in arrays.items():
+        if value.dtype.kind not in "biufU":
+            raise TypeError(f"figure data {key!r}: {value.dtype} cannot be stored without pickle")
+    np.savez_compressed(buffer, **arrays)
+    return buffer.getvalue()
+
+
+def read_npz(path) -> dict:
+    """A figure data file (:func:`localisation_npz`) as a dict of arrays (0-d arrays as Python
+    scalars), read without pickle; :class:`~synergysim.errors.InputError` naming the file when it
+    is damaged."""
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as members:
+            data = {key: members[key] for key in members.files}
+    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as error:
+        raise InputError(path, f"damaged: not a readable figure data file ({type(error).__name__}: {error})") from None
+    return {key: value.item() if value.ndim == 0 else value for key, value in data.items()}
+
+
+def spectrum_data(extras: dict) -> dict | None:
+    """The study's averaged spectrum and cut-off (the paper's Fig. 6) from a run's ``extras``:
+    ``frequencies_hz``, ``amplitude``, ``cutoff_hz`` and, from the paper's cut-off heuristic
+    (:class:`~synergysim.emg.spectrum.CutoffResult`), its ``threshold``, ``bin_edges``,
+    ``counts`` and ``envelope``; ``None`` when the run has neither spectrum nor cut-off."""
+    cutoff = extras.get("cutoff")
+    if cutoff is not None:
+        return {"frequencies_hz": np.asarray(cutoff.frequencies_hz, float), "amplitude": np.asarray(cutoff.amplitude, float),
+                "cutoff_hz": np.float64(cutoff.cutoff_hz), "threshold": np.float64(cutoff.threshold),
+                "bin_edges": np.asarray(cutoff.bin_edges, float), "counts": np.asarray(cutoff.counts, float),
+                "envelope": np.asarray(cutoff.envelope, float)}
+    spectrum, cutoff_hz = extras.get("spectrum"), extras.get("cutoff_hz")
+    if spectrum is None and cutoff_hz is None:
+        return None
+    data = {"cutoff_hz": np.float64(np.nan if cutoff_hz is None else cutoff_hz)}
+    if spectrum is not None:
+        data.update(frequencies_hz=np.asarray(spectrum["frequencies_hz"], float),
+                    amplitude=np.asarray(spectrum["amplitude"], float))
+    return data
