@@ -1,6 +1,8 @@
-"""The trial-localisation figure (the paper's Fig. 5 per recording, ``report.figures``): its three
-panels hold the localisation's data, the EMG envelope keeps every peak, a reused Figure draws the
-same picture as a new one, and ``figure_png`` writes a PNG of the expected size."""
+"""The trial-localisation figure (the paper's Fig. 5 per recording, ``report.figures``) and the
+compact data a run stores for it (``report.figure_data``): its three panels hold the
+localisation's data, the EMG envelope keeps every peak, the data survive the ``.npz`` file and the
+page's packing, a reused Figure draws the same picture as a new one, and ``figure_png`` writes a
+PNG of the expected size."""
 
 from __future__ import annotations
 
@@ -10,7 +12,9 @@ import numpy as np
 import pytest
 
 from synergysim.emg.trials import locate_recording_activity
-from synergysim.report.figures import _envelope, figure_png, trial_localisation_figure
+from synergysim.report.figure_data import envelope as _envelope
+from synergysim.report.figure_data import localisation_data, localisation_npz, read_npz
+from synergysim.report.figures import figure_png, trial_localisation_figure
 
 
 @pytest.fixture(scope="module")
@@ -27,6 +31,10 @@ def localised():
     return found
 
 
+def _figure(recording, localisation, **kwargs):
+    return trial_localisation_figure(localisation_data(recording, localisation), **kwargs)
+
+
 def _pixels(png: bytes) -> np.ndarray:
     from PIL import Image
 
@@ -36,13 +44,13 @@ def _pixels(png: bytes) -> np.ndarray:
 
 def test_the_three_panels_hold_the_localisation(localised):
     recording, localisation = localised[0]
-    figure = trial_localisation_figure(recording, localisation)
+    figure = _figure(recording, localisation)
     spectrogram, curve, emg = figure.axes
     assert len(figure.axes) == 3
     # panel 1: the summed spectrogram in dB over the localisation's times and frequencies
     (image,) = spectrogram.images
     power = np.asarray(localisation.spectrogram)
-    np.testing.assert_array_equal(image.get_array(), 10 * np.log10(power + np.finfo(float).tiny))
+    np.testing.assert_allclose(image.get_array(), 10 * np.log10(power + np.finfo(float).tiny), rtol=1e-6)  # float32
     times, freqs = localisation.times_s, localisation.frequencies_hz
     assert image.get_extent() == [times[0], times[-1], freqs[0], freqs[-1]]
     assert spectrogram.get_ylim() == (0, min(freqs.max(), 500))
@@ -67,13 +75,13 @@ def test_the_three_panels_hold_the_localisation(localised):
 
 def test_the_emg_is_drawn_as_its_envelope_with_every_peak(localised):
     recording, localisation = localised[0]
-    figure = trial_localisation_figure(recording, localisation, max_points=1000)
+    figure = trial_localisation_figure(localisation_data(recording, localisation, runs=500))
     for row, line in enumerate(figure.axes[2].lines[: len(recording.muscles)]):
         drawn = np.asarray(line.get_ydata())
         assert len(drawn) == 1000 < recording.n_samples
         # the highest and lowest samples are drawn (a stride through the samples misses them)
-        assert drawn.max() == recording.emg[row].max() * 1e3
-        assert drawn.min() == recording.emg[row].min() * 1e3
+        assert drawn.max() == np.float32(recording.emg[row].max() * 1e3)
+        assert drawn.min() == np.float32(recording.emg[row].min() * 1e3)
         x = np.asarray(line.get_xdata())
         assert x[0] == 0.0 and x[-1] == recording.times()[-1] and np.all(np.diff(x) >= 0)
 
@@ -90,10 +98,10 @@ def test_envelope_keeps_each_runs_extremes_and_short_data():
 
 def test_a_reused_figure_draws_the_same_picture_as_a_new_one(localised):
     (first, first_found), (second, second_found) = localised
-    reused = trial_localisation_figure(first, first_found)
+    reused = _figure(first, first_found)
     figure_png(reused, dpi=40)
-    assert trial_localisation_figure(second, second_found, figure=reused) is reused
-    new = trial_localisation_figure(second, second_found)
+    assert _figure(second, second_found, figure=reused) is reused
+    new = _figure(second, second_found)
     assert [(a.get_xlim(), a.get_ylim()) for a in reused.axes] == [(a.get_xlim(), a.get_ylim()) for a in new.axes]
     assert [len(a.lines) for a in reused.axes] == [len(a.lines) for a in new.axes]
     np.testing.assert_array_equal(_pixels(figure_png(reused, dpi=40)), _pixels(figure_png(new, dpi=40)))
@@ -104,15 +112,51 @@ def test_only_a_localisation_figure_can_be_reused(localised):
 
     recording, localisation = localised[0]
     with pytest.raises(ValueError, match="trial_localisation_figure"):
-        trial_localisation_figure(recording, localisation, figure=Figure())
+        _figure(recording, localisation, figure=Figure())
 
 
 def test_figure_png_writes_the_figure_at_its_dpi(localised):
     recording, localisation = localised[0]
-    figure = trial_localisation_figure(recording, localisation)
+    figure = _figure(recording, localisation)
     png = figure_png(figure, dpi=80)
     assert png[:8] == b"\x89PNG\r\n\x1a\n"
     assert _pixels(png).shape == (432, 640, 4)  # 8 x 5.4 inches at 80 dpi
     tighter = figure_png(figure, dpi=80, compress_level=9)
     np.testing.assert_array_equal(_pixels(tighter), _pixels(png))  # the level changes the bytes, not the picture
     assert _pixels(figure_png(figure, dpi=40)).shape == (216, 320, 4)
+
+
+def test_the_stored_data_read_back_equal_and_small(localised, tmp_path):
+    """The ``.npz`` a run writes reads back (without pickle) to the same arrays, a small share of
+    the recording's samples; the page's packing keeps the EMG within 1/32767 of each muscle's
+    largest value and the trials exactly."""
+    import base64
+
+    from synergysim.report.charts import localisation_chart
+
+    recording, localisation = localised[1]
+    data = localisation_data(recording, localisation)
+    path = tmp_path / "r.npz"
+    path.write_bytes(localisation_npz(data))
+    back = read_npz(path)
+    assert sorted(back) == sorted(data)
+    for key, value in data.items():
+        np.testing.assert_array_equal(back[key], value)
+    assert back["method"] == "emg" and list(back["muscles"]) == list(recording.muscles)
+    assert path.stat().st_size < recording.emg.nbytes / 10
+    packed = localisation_chart(back)
+    emg = np.frombuffer(base64.b64decode(packed["emg"]), "<i2").reshape(len(recording.muscles), -1) * np.array(packed["scale"])[:, None]
+    top = np.abs(data["emg_mv"]).max(axis=1, keepdims=True)
+    assert np.all(np.abs(emg - data["emg_mv"]) <= top / 32767 * 0.5 + 1e-9)
+    assert packed["trials"]["start_s"] == [t.start_s for t in localisation.trials]
+    assert packed["trials"]["centre_s"] == [t.centre_s for t in localisation.trials]
+
+
+def test_a_damaged_data_file_is_an_input_error_naming_it(tmp_path):
+    from synergysim.errors import InputError
+
+    path = tmp_path / "r.npz"
+    path.write_bytes(b"PK\x03\x04 not a zip")
+    with pytest.raises(InputError, match="damaged") as caught:
+        read_npz(path)
+    assert caught.value.source == str(path)

@@ -44,14 +44,17 @@ def test_report_is_self_contained_with_every_section(run_with_a_failure):
         assert f'id="{key}"' in page and title in page
     images = re.findall(r'src="([^"]*)"', page)
     assert images and all(s.startswith("data:") for s in images), [s[:40] for s in images if not s.startswith("data:")]
-    # every link is to a section, or to a full figure in OUT/figures beside its embedded thumbnail
+    # nothing fetched: the plotting library and the figures' data are in the page, with uPlot's licence
+    assert "<script src" not in page and 'rel="stylesheet"' not in page
+    assert "Copyright (c) 2022 Leon Sorokin" in page and 'id="synergysim-figure-data"' in page
     links = [s for s in re.findall(r'href="([^"]*)"', page) if not s.startswith(("data:", "#"))]
-    assert links and all(link.startswith("figures/localisation/") and (out / unquote(link)).is_file() for link in links)
+    assert links == []  # no figure files unless asked for (synergysim report --figures)
     # the failure is named, with its reason, and the glance says the run was incomplete
     assert "Supine/20deg/p1/p1_20deg.csv" in page and "binary file of unknown format" in page
     assert "1 failure(s)" in page
-    # one localisation figure inline, the other a click away
+    # one localisation figure inline, the other a click away (drawn when opened)
     assert page.count("<details><summary>Supine/") == 1
+    assert page.count('data-chart="localisation"') == 2
     # the leg section names the model muscles each channel drives (from provenance)
     assert "Channels driving the model" in page and "<td>vas_lat_r</td>" in page
     assert "<td>static-opt</td>" in page  # the solver at the glance
@@ -70,24 +73,24 @@ def test_the_glance_says_which_ga_ran():
     assert _solver_text({"evolve": {"solver": "cmaes"}}, pd.DataFrame({"batched": [False]})) == "cmaes"
 
 
-def test_localisation_figures_past_the_inline_ones_are_small_thumbnails_linked_to_the_full_figure(run_with_a_failure):
-    """The report's size grows by a thumbnail per recording, not by a full figure."""
-    import base64
-    import io
-
-    from PIL import Image
-
-    from synergysim.report.html import THUMBNAIL_WIDTH
+def test_a_run_stores_each_recordings_figure_data_and_draws_no_picture(run_with_a_failure):
+    """By default a run writes the figures' data (``[report] figures = "browser"``), not PNGs:
+    one ``.npz`` per analysed recording, whose trials are the trials table's."""
+    from synergysim.report import read_table
+    from synergysim.report.figure_data import read_npz
 
     out, _ = run_with_a_failure
-    page = (out / "report.html").read_text()
-    (link, data), = re.findall(r'<details><summary>Supine/[^<]*</summary><a href="([^"]*)"><img src="data:image/png;base64,([^"]*)"', page)
-    full = out / unquote(link)
-    thumbnail = base64.b64decode(data)
-    with Image.open(io.BytesIO(thumbnail)) as small, Image.open(full) as large:
-        assert small.width == min(THUMBNAIL_WIDTH, large.width)
-        assert abs(small.height / small.width - large.height / large.width) < 0.01  # the same picture, scaled
-    assert len(thumbnail) < full.stat().st_size / 2
+    trials = read_table(out, "trials")
+    stored = sorted((out / "figures" / "localisation").glob("*.npz"))
+    assert [p.stem.replace("__", "/") for p in stored] == sorted(trials["recording"].unique())
+    assert (out / "figures" / "spectrum.npz").is_file()
+    assert [p for p in (out / "figures").rglob("*") if p.suffix in (".png", ".svg")] == []
+    for path in stored:
+        data = read_npz(path)
+        rows = trials[trials["recording"] == path.stem.replace("__", "/")].sort_values("trial")
+        assert data["trial"].tolist() == rows["trial"].tolist()
+        assert data["start_s"].tolist() == rows["start_s"].tolist() and data["end_s"].tolist() == rows["end_s"].tolist()
+        assert data["emg_mv"].shape == (7, 2400)  # 1200 runs' minimum and maximum per muscle
 
 
 def test_report_renders_from_stored_results_alone(run_with_a_failure, tmp_path):
@@ -105,17 +108,62 @@ def test_report_renders_from_stored_results_alone(run_with_a_failure, tmp_path):
     assert (copy / "report.html").read_bytes() == (out / "report.html").read_bytes()
 
 
+#: In the page: open every folded figure, wait for them to be drawn, then each chart's data (its
+#: uPlot instance's arrays) and each recording's trials as the page holds them.
+READ_CHARTS = """new Promise(resolve => {
+  document.querySelectorAll("details").forEach(d => { d.open = true; });
+  setTimeout(() => resolve({
+    charts: Object.fromEntries(Object.entries(window.synergysimCharts).map(([k, u]) => [k, u.data.map(a => Array.from(a))])),
+    trials: Object.fromEntries(Object.entries(window.synergysimFigureData.localisation).map(([k, d]) => [k, d.trials])),
+    canvases: document.querySelectorAll("div.chart canvas").length}), 800);
+})"""
+
+
 def test_report_passes_the_browser_test(run_with_a_failure, tmp_path):
+    """Opened in Chromium: no error, every figure drawn, and the numbers each figure draws are the
+    tables' (the torques table's active torque per trial, the activations' means per subject and
+    angle, the comparison's mean similarity, each recording's trial spans)."""
     if find_chromium() is None:
         pytest.skip("chromium is not installed (apt-get install chromium)")
+    import numpy as np
+
+    from synergysim.report import read_table
+    from synergysim.report.charts import similarity_table
+
     out, _ = run_with_a_failure
     screenshot = out / "report.png"
-    page = check_page(out / "report.html", screenshot)
+    page = check_page(out / "report.html", screenshot, evaluate=READ_CHARTS)
     assert page["errors"] == []
     assert page["title"] == "synergysim report"
-    assert len(page["images"]) >= 8
     assert all(image["complete"] and image["naturalWidth"] > 0 for image in page["images"]), page["images"]
     assert screenshot.stat().st_size > 10_000
+    charts, trials = page["value"]["charts"], page["value"]["trials"]
+    table = read_table(out, "trials")
+    recordings = sorted(table["recording"].unique())
+    for recording in recordings:  # every recording's three panels drawn, folded ones once opened
+        for panel in ("spectrogram", "curve", "emg"):
+            assert f"localisation:{recording}:{panel}" in charts
+        rows = table[table["recording"] == recording].sort_values("trial")
+        assert trials[recording]["start_s"] == rows["start_s"].tolist()
+        assert trials[recording]["end_s"] == rows["end_s"].tolist()
+        assert len(charts[f"localisation:{recording}:emg"]) == 1 + 7  # time and one series per muscle
+    torques = read_table(out, "torques")
+    for subject, part in torques.groupby("subject"):
+        part = part.sort_values(["knee_angle_deg", "trial", "recording"])
+        x, model, *_ = charts[f"torques:{subject}"]
+        np.testing.assert_allclose(model, part["active_torque_nm"], rtol=1e-12)
+        assert not np.allclose(model, part["muscle_torque_nm"])  # the active torque, not the total
+    activations = read_table(out, "activations")
+    means = activations.groupby(["muscle", "subject", "knee_angle_deg"])["activation"].mean()
+    for muscle in activations["muscle"].unique():
+        angles, *series = charts[f"activations:{muscle}"]
+        assert angles == sorted(activations["knee_angle_deg"].unique())
+        for subject, values in zip(sorted(activations["subject"].unique()), series):
+            np.testing.assert_allclose(values, [means[(muscle, subject, a)] for a in angles], rtol=1e-12)
+    similarity = similarity_table(read_table(out, "comparison"))
+    angles, *cosine = charts["similarity:cosine_mean"]
+    np.testing.assert_allclose(cosine[0], similarity.sort_values("knee_angle_deg")["cosine_mean"], rtol=1e-12)
+    assert page["value"]["canvases"] >= 3 * len(recordings) + 7 + 2
 
 
 def test_browser_check_catches_errors_and_broken_images(tmp_path):
@@ -160,3 +208,39 @@ def test_leg_picture_is_to_scale_with_readable_labels(run_with_a_failure):
     overlapping = [(a, b) for (a, ea), (b, eb) in itertools.combinations(extents, 2) if ea.overlaps(eb)]
     assert overlapping == []
     assert all(t.get_fontsize() >= 8 for t in texts)
+
+
+def test_figure_files_on_request_from_the_stored_results(run_with_a_failure, tmp_path, capsys):
+    """``synergysim report OUT --figures png`` draws every figure with matplotlib from what the run
+    stored (the study and the cache gone), one localisation PNG per recording, and links them;
+    ``--figures svg`` the same as SVG."""
+    import json
+
+    from PIL import Image
+
+    from synergysim.cli import main as cli
+
+    def main(argv):  # the exit code
+        with pytest.raises(SystemExit) as exit_:
+            cli(argv)
+        return exit_.value.code
+
+    out, _ = run_with_a_failure
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy)
+    shutil.rmtree(copy / "cache")
+    assert main(["report", str(copy), "--figures", "png", "--dpi", "30", "--json"]) == 0
+    written = json.loads(capsys.readouterr().out)["figures"]
+    names = {Path(p).relative_to(copy).as_posix() for p in written}
+    assert {"figures/torques.png", "figures/activations.png", "figures/natural_vs_evolved.png", "figures/spectrum.png",
+            "figures/leg.png"} <= names
+    stored = sorted((copy / "figures" / "localisation").glob("*.npz"))
+    assert {f"figures/localisation/{p.stem}.png" for p in stored} <= names
+    with Image.open(copy / "figures" / "localisation" / f"{stored[0].stem}.png") as image:
+        assert image.size == (240, 162)  # 8 x 5.4 inches at 30 dpi
+    page = (copy / "report.html").read_text()
+    assert all(f'href="{name}"' in page.replace("%5B", "[").replace("%5D", "]") for name in names)
+    assert main(["report", str(copy), "--figures", "svg"]) == 0
+    assert (copy / "figures" / "torques.svg").read_text().lstrip().startswith(("<?xml", "<svg"))
+    assert main(["report", str(copy), "--dpi", "30"]) == 2  # --dpi without --figures
+    assert "--figures" in capsys.readouterr().err

@@ -200,23 +200,36 @@ def demo_command(out, subjects, angles, trials, seed, config_path, generate_only
 
 @click.command("report")
 @click.argument("out", type=click.Path(path_type=Path))
-@click.option("--json", "as_json", is_flag=True, help="Print the report's path as JSON on stdout.")
-def report_command(out, as_json):
+@click.option("--figures", "figure_format", type=click.Choice(["png", "svg"]), default=None,
+              help="Also draw every figure with matplotlib into OUT/figures/ as PNG or SVG files (for papers); "
+                   "the page's own figures are drawn by the browser either way.")
+@click.option("--dpi", type=click.IntRange(10, 600), default=None, help="Resolution of --figures (default the run's [report] dpi).")
+@click.option("--json", "as_json", is_flag=True, help="Print the report's path (and the figure files) as JSON on stdout.")
+def report_command(out, figure_format, dpi, as_json):
     """Rebuild OUT/report.html from what a run stored in OUT (tables, figures/, provenance.json),
     recomputing nothing: neither the study folder nor OpenSim is needed.
 
     Exit code 2 (one line) when OUT is not the folder of a finished run or the report cannot be written.
     """
-    from synergysim.report import rebuild_report
+    from synergysim.report import check_run_folder, rebuild_report
 
+    if dpi is not None and figure_format is None:
+        raise InputError("--dpi", "sets the resolution of --figures; give --figures png or svg too")
+    files = []
     try:
+        if figure_format is not None:
+            from synergysim.report.figures import write_figures
+
+            files = sorted(str(Path(p).absolute()) for p in write_figures(check_run_folder(out), figure_format, dpi=dpi))
         path = rebuild_report(out)
     except OSError as error:
         raise InputError(error.filename or Path(out) / "report.html", f"cannot write: {error.strerror or error}") from None
     path = Path(path).absolute()
     if as_json:
-        emit_json({"report": str(path)})
+        emit_json({"report": str(path), **({"figures": files} if figure_format else {})})
     else:
+        if figure_format is not None:
+            click.echo(f"figures: {len(files)} {figure_format.upper()} file(s) in {Path(out).absolute() / 'figures'}")
         click.echo(f"report: {path}")
     return 0
 
