@@ -83,6 +83,22 @@ def _read_before(path):
         _table._clean_table = fast
 
 
+def _thumbnail_png(path: Path, *, width: int = 480, colours: int = 64) -> bytes:
+    """The localisation PNG as the report's thumbnail was made before issue 22 (the report now
+    draws the figure in the browser): scaled to ``width`` pixels with a palette of ``colours``."""
+    import io
+
+    from PIL import Image
+
+    with Image.open(path) as image:
+        small = image.convert("RGB")
+    if small.width > width:
+        small = small.resize((width, max(1, round(small.height * width / small.width))), Image.Resampling.LANCZOS)
+    buffer = io.BytesIO()
+    small.quantize(colors=colours, method=Image.Quantize.FASTOCTREE).save(buffer, format="PNG")
+    return buffer.getvalue()
+
+
 def _timed(function) -> tuple[float, object]:
     start = time.perf_counter()
     value = function()
@@ -94,8 +110,12 @@ def bench(files: list[Path], *, repeats: int, dpi: int = 80) -> dict:
 
     from synergysim.emg.trials import locate_recording_activity
     from synergysim.io import read
-    from synergysim.report.figures import figure_png, trial_localisation_figure
-    from synergysim.report.html import _thumbnail_png
+    from synergysim.report.figure_data import localisation_data
+    from synergysim.report.figures import figure_png
+    from synergysim.report.figures import trial_localisation_figure as from_data
+
+    def trial_localisation_figure(recording, localisation, figure=None):  # the figure from the data a run keeps (issue 22)
+        return from_data(localisation_data(recording, localisation), figure=figure)
 
     stages = ("pandas_parse", "read_before", "read_after", "localise", "figure_before", "figure_after",
               "figure_after_reused")

@@ -92,7 +92,7 @@ def main() -> None:
         import synergysim.report.figure_data as figure_data
 
         _stopwatch(figure_data, "localisation_data", totals, "localisation_figures_s")
-        _stopwatch(pipeline, "localisation_npz", totals, "localisation_files_s")
+        _stopwatch(pipeline, "figure_data_npz", totals, "localisation_files_s")
         _stopwatch(figures, "write_figures", totals, "figure_files_s")
     _stopwatch(runner, "_study_figures", totals, "study_figures_s")
     _stopwatch(html, "write_report", totals, "report_s")

@@ -13,7 +13,7 @@ import pytest
 
 from synergysim.emg.trials import locate_recording_activity
 from synergysim.report.figure_data import envelope as _envelope
-from synergysim.report.figure_data import localisation_data, localisation_npz, read_npz
+from synergysim.report.figure_data import localisation_data, figure_data_npz, read_npz
 from synergysim.report.figures import figure_png, trial_localisation_figure
 
 
@@ -50,7 +50,9 @@ def test_the_three_panels_hold_the_localisation(localised):
     # panel 1: the summed spectrogram in dB over the localisation's times and frequencies
     (image,) = spectrogram.images
     power = np.asarray(localisation.spectrogram)
-    np.testing.assert_allclose(image.get_array(), 10 * np.log10(power + np.finfo(float).tiny), rtol=1e-6)  # float32
+    decibels = 10 * np.log10(power + np.finfo(float).tiny)
+    half_level = (decibels.max() - decibels.min()) / 510  # 256 levels, the colour map's
+    assert np.abs(image.get_array() - decibels).max() <= half_level * 1.0001
     times, freqs = localisation.times_s, localisation.frequencies_hz
     assert image.get_extent() == [times[0], times[-1], freqs[0], freqs[-1]]
     assert spectrogram.get_ylim() == (0, min(freqs.max(), 500))
@@ -137,7 +139,7 @@ def test_the_stored_data_read_back_equal_and_small(localised, tmp_path):
     recording, localisation = localised[1]
     data = localisation_data(recording, localisation)
     path = tmp_path / "r.npz"
-    path.write_bytes(localisation_npz(data))
+    path.write_bytes(figure_data_npz(data))
     back = read_npz(path)
     assert sorted(back) == sorted(data)
     for key, value in data.items():

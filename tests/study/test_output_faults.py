@@ -87,7 +87,7 @@ def test_a_full_disk_is_one_line_no_partial_file_and_resume_carries_on(tiny_stud
     assert "cannot write" in line
     left = _files(out)
     # no partial file: finished units and the figures written as their recordings finished
-    assert left and all(re.fullmatch(r"cache/recording/[0-9a-f]+\.npz|figures/localisation/[^/]+\.png", f)
+    assert left and all(re.fullmatch(r"cache/recording/[0-9a-f]+\.npz|figures/localisation/[^/]+\.npz", f)
                         for f in left), left
     assert not any(".tmp" in f for f in left)
     finished = [f for f in left if f.startswith("cache/recording/")]

@@ -118,9 +118,10 @@ def test_report_opens_in_a_browser(serial_run, tmp_path):
     if find_chromium() is None:
         pytest.skip("chromium is not installed (apt-get install chromium)")
     _, out = serial_run
-    page = check_page(out / "report.html", tmp_path / "report.png")
+    page = check_page(out / "report.html", tmp_path / "report.png", evaluate="Object.keys(window.synergysimCharts)")
     assert page["errors"] == []
-    assert len(page["images"]) >= 10 and all(image["naturalWidth"] > 0 for image in page["images"]), page["images"]
+    assert page["images"] and all(image["naturalWidth"] > 0 for image in page["images"]), page["images"]
+    assert {"torques:p1", "activations:RF", "spectrum", "correlations", "synergies:vaf"} <= set(page["value"])
     assert page["screenshot"].stat().st_size > 10_000
 
 

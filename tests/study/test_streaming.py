@@ -40,7 +40,7 @@ def test_run_activations_equal_the_whole_study_at_once(serial_run, small_study):
 
 def test_run_holds_paths_not_bytes(serial_run):
     result, out = serial_run
-    figures = result.extras["localisation_png"]
+    figures = result.extras["localisation_data"]  # each recording's figure data (report.figure_data)
     assert figures and all(isinstance(path, Path) and path.is_file() for path in figures.values())
     assert all(path.parent == out / "figures" / "localisation" for path in figures.values())
     files = result.extras["opensim_files"]

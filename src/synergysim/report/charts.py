@@ -8,7 +8,8 @@ torques table's ``active_torque_nm`` and ``measured_torque_nm``, the comparison'
 subject and angle), so what a figure shows can be checked against the tables beside it. A
 localisation figure's arrays are packed (:func:`localisation_chart`): the EMG envelope as 16-bit
 integers with a scale per muscle (within 1/65534 of each muscle's largest value), the other
-curves as 32-bit floats, the spectrogram as a palette PNG of its dB values (256 levels).
+curves as 32-bit floats, the spectrogram as a palette PNG of its dB values in 64 levels
+(:data:`PAGE_LEVELS`; the files keep 256).
 """
 
 from __future__ import annotations
@@ -58,15 +59,21 @@ def _b64(array: np.ndarray, dtype) -> str:
     return base64.b64encode(np.ascontiguousarray(array, dtype=dtype).tobytes()).decode("ascii")
 
 
-def _viridis_png(values: np.ndarray, low: float, high: float) -> str:
-    """``values`` (rows = frequencies, low first) as a palette PNG (viridis, 256 levels over
-    ``low``..``high``), top row the highest frequency, base64."""
+#: Colour levels of a spectrogram in the page: 64 steps of viridis (perceptually uniform, so the
+#: steps are even to the eye; van der Walt & Smith 2015) make a PNG about half the size of 256.
+PAGE_LEVELS = 64
+
+
+def _viridis_png(levels: np.ndarray) -> str:
+    """``levels`` (uint8 0..255, rows = frequencies, low first) as a palette PNG of
+    :data:`PAGE_LEVELS` viridis colours, top row the highest frequency, base64."""
     from matplotlib import colormaps
     from PIL import Image
 
-    levels = np.clip(np.round((values - low) / ((high - low) or 1.0) * 255), 0, 255).astype(np.uint8)
+    step = 256 // PAGE_LEVELS
+    levels = (np.asarray(levels, np.uint8) // step).astype(np.uint8)
     image = Image.fromarray(levels[::-1], mode="P")
-    palette = (colormaps["viridis"](np.arange(256) / 255)[:, :3] * 255).round().astype(np.uint8)
+    palette = (colormaps["viridis"]((np.arange(PAGE_LEVELS) + 0.5) / PAGE_LEVELS)[:, :3] * 255).round().astype(np.uint8)
     image.putpalette(palette.ravel().tolist())
     buffer = io.BytesIO()
     image.save(buffer, format="PNG")
@@ -79,9 +86,8 @@ def localisation_chart(data: dict) -> dict:
     emg = np.asarray(data["emg_mv"], float)
     scale = np.abs(emg).max(axis=1) / 32767 if emg.size else np.zeros(0)
     scale[~(scale > 0)] = 1.0
-    spectrogram = np.asarray(data["spectrogram_db"], float)
-    finite = spectrogram[np.isfinite(spectrogram)]
-    low, high = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
+    spectrogram = np.asarray(data["spectrogram_level"])
+    low, high = (float(v) for v in data["spectrogram_db_range"])
     times, freqs = np.asarray(data["curve_times_s"], float), np.asarray(data["frequencies_hz"], float)
     return {
         "muscles": [str(m) for m in data["muscles"]],
@@ -92,7 +98,7 @@ def localisation_chart(data: dict) -> dict:
         "curve": _b64(data["curve"], "<f4"),
         "threshold": _number(data["threshold"]),
         "snr_db": _number(data["snr_db"]),
-        "spectrogram": _viridis_png(spectrogram, low, high) if spectrogram.size else None,
+        "spectrogram": _viridis_png(spectrogram) if spectrogram.size else None,
         "extent": [_number(times[0]), _number(times[-1]), _number(freqs[0]), _number(freqs[-1])] if times.size and freqs.size else None,
         "db_range": [low, high],
         "trials": {"trial": [int(t) for t in data["trial"]], "start_s": _numbers(data["start_s"]),
@@ -111,19 +117,18 @@ def activations_chart(activations: pd.DataFrame) -> dict | None:
     ``{"angles", "subjects", "muscles": {muscle: {"mean": [[per angle] per subject], "sd"}}}``."""
     if activations is None or activations.empty:
         return None
-    summary = (activations.groupby(["subject", "knee_angle_deg", "muscle"], sort=True)["activation"]
-               .agg(["mean", "std"]).reset_index())
-    angles = sorted(float(a) for a in summary["knee_angle_deg"].unique())
-    subjects = [str(s) for s in sorted(summary["subject"].unique())]
+    summary = (activations.groupby(["muscle", "subject", "knee_angle_deg"], sort=True)["activation"]
+               .agg(["mean", "std"]))
+    angles = sorted(float(a) for a in activations["knee_angle_deg"].unique())
+    subject_keys = sorted(activations["subject"].unique())
+    subjects = [str(s) for s in subject_keys]
+    full = pd.MultiIndex.from_product([subject_keys, angles], names=["subject", "knee_angle_deg"])
     muscles = {}
-    for muscle in _muscles(summary):
-        part = summary[summary["muscle"] == muscle]
-        means, sds = [], []
-        for subject in sorted(summary["subject"].unique()):
-            rows = part[part["subject"] == subject].set_index("knee_angle_deg")
-            means.append([_number(rows["mean"].get(a)) for a in angles])
-            sds.append([_number(rows["std"].get(a)) for a in angles])
-        muscles[muscle] = {"mean": means, "sd": sds}
+    for muscle in _muscles(activations):
+        part = summary.loc[muscle].reindex(full)  # subjects x angles, NaN where a subject has no trial
+        shape = (len(subject_keys), len(angles))
+        muscles[muscle] = {"mean": [_numbers(row) for row in part["mean"].to_numpy().reshape(shape)],
+                           "sd": [_numbers(row) for row in part["std"].to_numpy().reshape(shape)]}
     return {"angles": angles, "subjects": subjects, "muscles": muscles}
 
 
@@ -166,17 +171,19 @@ def natural_vs_evolved_chart(evolved: pd.DataFrame, comparison: pd.DataFrame, *,
     if evolved is None or comparison is None or evolved.empty or comparison.empty:
         return None
     first = evolved[evolved["run"] == evolved["run"].min()]
+    angle_of = dict(zip(first["recording"], first["knee_angle_deg"].astype(float)))
     chosen, seen = [], set()
     for recording, trial in dict.fromkeys(zip(first["recording"], first["trial"])):
-        angle = float(first[first["recording"] == recording]["knee_angle_deg"].iloc[0])
+        angle = angle_of[recording]
         if angle not in seen:
             chosen.append((recording, trial))
             seen.add(angle)
         if len(chosen) == max_panels:
             break
     panels = []
+    shown = first[first["recording"].isin([r for r, _ in chosen])]
     for recording, trial in chosen:
-        part = first[(first["recording"] == recording) & (first["trial"] == trial)]
+        part = shown[(shown["recording"] == recording) & (shown["trial"] == trial)]
         muscles = _muscles(part)
         part = part.set_index("muscle").loc[muscles]
         row = comparison[(comparison["recording"] == recording) & (comparison["trial"] == trial)].iloc[0]

@@ -3,8 +3,9 @@
 A run keeps, per recording, what its trial-localisation figure (the paper's Fig. 5) shows and no
 more: the EMG as its min/max envelope at screen resolution (:data:`ENVELOPE_RUNS` runs of
 samples, two points each, in mV), the activity curve with its threshold, the summed activity
-spectrogram in dB (frequencies up to :data:`SPECTROGRAM_MAX_HZ`) and each trial's span and
-centre: ``OUT/figures/localisation/<recording>.npz`` (:func:`localisation_npz`), tens of kB
+spectrogram in dB (frequencies up to :data:`SPECTROGRAM_MAX_HZ`, in the 256 levels of the figure's
+colour map between its lowest and highest value) and each trial's span and
+centre: ``OUT/figures/localisation/<recording>.npz`` (:func:`figure_data_npz`), about 150 kB
 where the recording is megabytes. The study's averaged spectrum (the paper's Fig. 6) is
 ``OUT/figures/spectrum.npz``. The other figures are drawn from the run's tables.
 
@@ -23,7 +24,8 @@ import numpy as np
 
 from synergysim.errors import InputError
 
-__all__ = ["ENVELOPE_RUNS", "SPECTROGRAM_MAX_HZ", "localisation_data", "localisation_npz", "read_npz",
+__all__ = ["ENVELOPE_RUNS", "SPECTROGRAM_MAX_HZ", "localisation_data", "figure_data_npz", "read_npz", "read_localisation",
+           "spectrogram_db",
            "localisation_file_name", "spectrum_data", "envelope"]
 
 #: Runs of samples the EMG envelope keeps per recording (each run's minimum and maximum, two
@@ -52,13 +54,15 @@ def envelope(times: np.ndarray, data: np.ndarray, *, runs: int) -> tuple[np.ndar
 
 def localisation_data(recording, localisation, *, runs: int = ENVELOPE_RUNS) -> dict:
     """What one recording's localisation figure shows, as arrays (a dict the unit cache and
-    :func:`localisation_npz` store).
+    :func:`figure_data_npz` store).
 
     ``recording`` a :class:`~synergysim.recording.Recording` (EMG in volts), ``localisation`` its
     :class:`~synergysim.emg.trials.Localisation`. Keys: ``muscles`` (str), ``times_s`` and
     ``emg_mv`` (muscles x points: the envelope, :func:`envelope`, in mV), ``curve_times_s``,
     ``curve`` (summed power) and ``threshold``, ``snr_db``, ``frequencies_hz`` and
-    ``spectrogram_db`` (frequencies x times, ``10 log10`` of the summed power), ``trial``,
+    ``spectrogram_level`` (frequencies x times, uint8: ``10 log10`` of the summed power in 256
+    levels from ``spectrogram_db_range[0]`` to ``[1]``, the resolution of the figure's colour map;
+    :func:`spectrogram_db`), ``trial``,
     ``start_s``, ``end_s``, ``centre_s`` (one per trial), ``method`` (``localised_from``).
     """
     times, emg = envelope(recording.times(), np.asarray(recording.emg, float), runs=max(1, runs))
@@ -75,7 +79,7 @@ def localisation_data(recording, localisation, *, runs: int = ENVELOPE_RUNS) -> 
         "threshold": np.float64(localisation.threshold),
         "snr_db": np.float64(localisation.snr_db),
         "frequencies_hz": freqs[keep],
-        "spectrogram_db": (10 * np.log10(power + np.finfo(float).tiny)).astype(np.float32),
+        **_levels(10 * np.log10(power + np.finfo(float).tiny)),
         "trial": np.array([int(t.index) for t in trials], dtype=np.int64),
         "start_s": np.array([t.start_s for t in trials], dtype=float),
         "end_s": np.array([t.end_s for t in trials], dtype=float),
@@ -84,26 +88,42 @@ def localisation_data(recording, localisation, *, runs: int = ENVELOPE_RUNS) -> 
     }
 
 
+def _levels(decibels: np.ndarray) -> dict:
+    finite = decibels[np.isfinite(decibels)]
+    low, high = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
+    step = (high - low) / 255 or 1.0
+    return {"spectrogram_level": np.clip(np.round((decibels - low) / step), 0, 255).astype(np.uint8),
+            "spectrogram_db_range": np.array([low, high])}
+
+
+def spectrogram_db(data: dict) -> np.ndarray:
+    """The spectrogram of :func:`localisation_data` in dB (each level's value: within 1/510 of
+    the range of its true value)."""
+    low, high = (float(v) for v in data["spectrogram_db_range"])
+    return low + np.asarray(data["spectrogram_level"], float) * ((high - low) / 255)
+
+
 def localisation_file_name(recording: str) -> str:
     """The file name of a recording's figure data (``OUT/figures/localisation/<name>.npz``); its
     PNG or SVG, on request, has the same stem."""
     return recording.replace("/", "__") + ".npz"
 
 
-def localisation_npz(data: dict) -> bytes:
-    """``data`` (:func:`localisation_data`, or any dict of arrays) as compressed ``.npz`` bytes
-    (numeric and string arrays only: read back without pickle, :func:`read_npz`)."""
+def figure_data_npz(data: dict) -> bytes:
+    """``data`` (:func:`localisation_data`, or any dict of arrays) as ``.npz`` bytes (numeric and
+    string arrays only: read back without pickle, :func:`read_npz`). Not compressed: zlib takes
+    about 20 times as long (9 ms a recording) for a file a quarter smaller."""
     buffer = io.BytesIO()
     arrays = {key: np.asarray(value) for key, value in data.items()}
     for key, value in arrays.items():
         if value.dtype.kind not in "biufU":
             raise TypeError(f"figure data {key!r}: {value.dtype} cannot be stored without pickle")
-    np.savez_compressed(buffer, **arrays)
+    np.savez(buffer, **arrays)
     return buffer.getvalue()
 
 
 def read_npz(path) -> dict:
-    """A figure data file (:func:`localisation_npz`) as a dict of arrays (0-d arrays as Python
+    """A figure data file (:func:`figure_data_npz`) as a dict of arrays (0-d arrays as Python
     scalars), read without pickle; :class:`~synergysim.errors.InputError` naming the file when it
     is damaged."""
     path = Path(path)
@@ -113,6 +133,23 @@ def read_npz(path) -> dict:
     except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as error:
         raise InputError(path, f"damaged: not a readable figure data file ({type(error).__name__}: {error})") from None
     return {key: value.item() if value.ndim == 0 else value for key, value in data.items()}
+
+
+#: What every localisation data file holds (:func:`localisation_data`).
+LOCALISATION_KEYS = ("muscles", "times_s", "emg_mv", "curve_times_s", "curve", "threshold", "snr_db", "frequencies_hz",
+                     "spectrogram_level", "spectrogram_db_range", "trial", "start_s", "end_s", "centre_s", "method")
+
+
+def read_localisation(path) -> dict:
+    """A recording's localisation data file (:func:`read_npz`), or an
+    :class:`~synergysim.errors.InputError` naming it when it lacks one of :data:`LOCALISATION_KEYS`
+    (damaged, or written by another version)."""
+    data = read_npz(path)
+    missing = [key for key in LOCALISATION_KEYS if key not in data]
+    if missing:
+        raise InputError(path, f"not a localisation data file of this synergysim (no {', '.join(missing)}); "
+                               "run the study again into this folder")
+    return data
 
 
 def spectrum_data(extras: dict) -> dict | None:

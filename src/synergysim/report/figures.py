@@ -469,7 +469,7 @@ def write_figures(out, fmt: str, *, dpi: int | None = None, tables: dict | None 
     from pathlib import Path
 
     from synergysim._atomic import atomic_write_bytes
-    from synergysim.report.figure_data import read_npz
+    from synergysim.report.figure_data import read_localisation
     from synergysim.report.results import read_document, read_tables
 
     if fmt not in FIGURE_FORMATS:
@@ -486,7 +486,7 @@ def write_figures(out, fmt: str, *, dpi: int | None = None, tables: dict | None 
             written.add(atomic_write_bytes(figures_dir / f"{name}.{fmt}", figure_bytes(figure, fmt, dpi=dpi)))
     kept = None
     for path in sorted((figures_dir / "localisation").glob("*.npz")):
-        kept = trial_localisation_figure(read_npz(path), figure=kept)
+        kept = trial_localisation_figure(read_localisation(path), figure=kept)
         written.add(atomic_write_bytes(path.with_suffix(f".{fmt}"), figure_bytes(kept, fmt, dpi=dpi)))
     for old in figures_dir.rglob(f"*.{fmt}"):
         if old not in written:
@@ -538,7 +538,9 @@ def trial_localisation_figure(data: dict, *, figure=None):
         _clear_localisation_frame(figure)
     axes = figure.axes
     times, freqs = np.asarray(data["curve_times_s"]), np.asarray(data["frequencies_hz"])
-    axes[0].imshow(np.asarray(data["spectrogram_db"]), origin="lower", aspect="auto", cmap="viridis",
+    from synergysim.report.figure_data import spectrogram_db
+
+    axes[0].imshow(spectrogram_db(data), origin="lower", aspect="auto", cmap="viridis",
                    extent=(times[0], times[-1], freqs[0], freqs[-1]), interpolation="nearest")
     axes[0].set_ylim(0, min(freqs.max(), 500))
     # titles at the top of their axes (y=1): the automatic placement only moves them off top ticks,

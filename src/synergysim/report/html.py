@@ -291,13 +291,13 @@ def write_report(out) -> Path:
     recordings, trials, failures = get("recordings"), get("trials"), get("failures")
     activations, torques, comparison = get("activations"), get("torques"), get("comparison")
     from synergysim.report import charts
-    from synergysim.report.figure_data import read_npz
+    from synergysim.report.figure_data import read_localisation, read_npz
     from synergysim.report.figures import leg_figure, task_labels
 
     stored = sorted((out / "figures" / "localisation").glob("*.npz")) if (out / "figures" / "localisation").exists() else []
     spectrum_path = out / "figures" / "spectrum.npz"
     figure_data = charts.chart_data(tables, spectrum=read_npz(spectrum_path) if spectrum_path.is_file() else None,
-                                    localisation={path.stem.replace("__", "/"): read_npz(path) for path in stored},
+                                    localisation={path.stem.replace("__", "/"): read_localisation(path) for path in stored},
                                     labels=task_labels(config), config=config)
     body = []
     body.append("<h1>synergysim study report</h1>")

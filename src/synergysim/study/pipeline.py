@@ -18,7 +18,7 @@ import pandas as pd
 
 from synergysim.errors import InputError
 from synergysim.study import stages
-from synergysim.report.figure_data import localisation_file_name, localisation_npz
+from synergysim.report.figure_data import localisation_file_name, figure_data_npz
 from synergysim.study.calibration import calibration_mode, tables as calibration_tables
 from synergysim.study.config import section_hash
 from synergysim.study.executors import run_units, study_unit
@@ -53,7 +53,7 @@ def run_pipeline(root, relative, hashes, config, *, executor, cache, progress, c
         progress.warn(f"{where}: {reason}")
     # 1. recording units: read, localise trials
     recording_config = stages.recording_config(config)
-    recording_section = section_hash(recording_config, "reading", "trials", "activations", "report")
+    recording_section = section_hash(recording_config, "reading", "trials", "activations")
     units = []
     for rel, file in relative.items():
         key = text_sha256("recording", stages.UNIT_VERSION, rel, hashes[rel], recording_section)
@@ -259,7 +259,7 @@ def _recording_keeper(out):
                 part["activity"] = stages.light_activity(part["activity"])
             if out is not None and part.get("localisation_data"):
                 part["localisation_data"] = atomic_write_bytes(out / "figures" / "localisation" / localisation_file_name(part["id"]),
-                                                               localisation_npz(part["localisation_data"]))
+                                                               figure_data_npz(part["localisation_data"]))
             parts.append(part)
         value = {**value, "recordings": parts} if parts else value
         if len(parts) == 1 and "localisation_data" in value:

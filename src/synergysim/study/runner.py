@@ -193,7 +193,7 @@ def _write_outputs(out: Path, result: StudyResult) -> Path:
     """Tables, figures, OpenSim files, the leg geometry, config, provenance and the report, each
     written atomically."""
     from synergysim.report import write_report
-    from synergysim.report.figure_data import localisation_file_name, localisation_npz, spectrum_data
+    from synergysim.report.figure_data import localisation_file_name, figure_data_npz, spectrum_data
     from synergysim.report.figures import write_figures
 
     for name, table in result.tables.items():
@@ -212,10 +212,10 @@ def _write_outputs(out: Path, result: StudyResult) -> Path:
         if isinstance(data, Path):
             written.add(data)
         elif data:
-            written.add(atomic_write_bytes(figures_dir / "localisation" / localisation_file_name(rel), localisation_npz(data)))
+            written.add(atomic_write_bytes(figures_dir / "localisation" / localisation_file_name(rel), figure_data_npz(data)))
     spectrum = spectrum_data(result.extras)
     if spectrum is not None:
-        written.add(atomic_write_bytes(figures_dir / "spectrum.npz", localisation_npz(spectrum)))
+        written.add(atomic_write_bytes(figures_dir / "spectrum.npz", figure_data_npz(spectrum)))
     for old in [*figures_dir.rglob("*.npz"), *figures_dir.rglob("*.png"), *figures_dir.rglob("*.svg")]:
         if old not in written:  # an earlier run's in this folder (figure files: drawn again below on request)
             old.unlink()
