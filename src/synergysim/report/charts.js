@@ -351,13 +351,16 @@
     panel.className = "chart-panel";
     el.appendChild(panel);
     title(panel, "VAF (chosen number of each scope in its legend)");
-    var series = [{label: "number of synergies"}];
+    var series = [{label: "number of synergies"}], lowest = d.threshold == null ? 1 : d.threshold;
+    d.vaf.forEach(function (v) { v.vaf.forEach(function (y) { if (y != null) lowest = Math.min(lowest, y); }); });
+    lowest = Math.max(0, Math.floor((lowest - 0.03) * 20) / 20);  // as the PNG's VAF panel
     d.vaf.forEach(function (v, i) {
       series.push({label: v.scope + " (chosen " + v.chosen + ")", stroke: v.scope === "pooled" ? "#000" : colour(i), width: v.scope === "pooled" ? 2 : 1,
                    points: {show: true, size: 5}, value: function (u, y) { return fmt(y, 4); }});
     });
     make(panel, "synergies:vaf", {
-      width: 360, height: 220, scales: {x: {time: false, range: [0.5, d.ranks[d.ranks.length - 1] + 0.5]}},
+      width: 360, height: 220, scales: {x: {time: false, range: [0.5, d.ranks[d.ranks.length - 1] + 0.5]},
+                                        y: {auto: false, range: [lowest, 1.005]}},
       axes: [{label: "number of synergies", splits: function () { return d.ranks; }}, {label: "VAF", size: 50}],
       series: series, hooks: {draw: [hline(d.threshold, "#d62728", [6, 4])]}
     }, [d.ranks].concat(d.vaf.map(function (v) { return v.vaf; })));
