@@ -244,3 +244,25 @@ def test_figure_files_on_request_from_the_stored_results(run_with_a_failure, tmp
     assert (copy / "figures" / "torques.svg").read_text().lstrip().startswith(("<?xml", "<svg"))
     assert main(["report", str(copy), "--dpi", "30"]) == 2  # --dpi without --figures
     assert "--figures" in capsys.readouterr().err
+
+
+def test_a_run_asked_for_png_writes_the_figures_drawn_from_what_it_stored(tmp_path):
+    """``[report] figures = "png"``: the run writes every figure as a PNG file, the same bytes as
+    drawing them again from the stored results (``write_figures``), and the report links them."""
+    from synergysim.report.figures import write_figures
+    from synergysim.simulation import write_study
+
+    study = tmp_path / "study"
+    write_study(study, subjects=1, angles=(20, 90), trials=3, seed=2)
+    out = tmp_path / "out"
+    result = run_study(study, {"evolve": {"solver": "static-opt"}, "report": {"figures": "png", "dpi": 30}}, out=out,
+                       progress="none")
+    assert result.exit_code == 0
+    pngs = {p.relative_to(out).as_posix(): p.read_bytes() for p in (out / "figures").rglob("*.png")}
+    assert {"figures/torques.png", "figures/activations.png", "figures/synergies.png"} <= set(pngs)
+    assert len([name for name in pngs if name.startswith("figures/localisation/")]) == 2
+    assert all(data.startswith(b"\x89PNG") for data in pngs.values())
+    again = write_figures(out, "png")
+    assert {p.relative_to(out).as_posix(): p.read_bytes() for p in again} == pngs
+    page = (out / "report.html").read_text()
+    assert 'href="figures/torques.png"' in page
