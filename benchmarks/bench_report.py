@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import functools
 import json
+import os
 import shutil
 import sys
 import time
@@ -100,9 +101,11 @@ def main() -> None:
     _stopwatch(runner, "_write_outputs", totals, "outputs_s")
 
     config = {} if args.figures is None else {"report": {"figures": args.figures}}
+    load_before = os.getloadavg()[0]
     start = time.perf_counter()
     result = runner.run_study(study, config, out=out, progress="none")
     wall = time.perf_counter() - start
+    load_after = os.getloadavg()[0]
     # the study figures of the old code were drawn in the run and written (PNG) in _write_outputs;
     # the figures' share is every timed step but the outputs' other writes (tables, JSON)
     share_s = sum(totals.get(k, 0.0) for k in ("localisation_figures_s", "localisation_files_s", "study_figures_s",
@@ -114,6 +117,7 @@ def main() -> None:
         "figures": args.figures or "default",
         "recordings": len(result.tables["recordings"]),
         "wall_s": round(wall, 2),
+        "load_average_1min": [round(load_before, 2), round(load_after, 2)],  # the machine is shared
         "stage_seconds": result.provenance.get("stage_seconds"),
         **{k: (round(v, 3) if isinstance(v, float) else v) for k, v in sorted(totals.items())},
         "figures_and_report_s": round(share_s, 3),

@@ -56,9 +56,9 @@ def _image(path: Path, alt: str) -> str:
     return f'<img src="data:image/png;base64,{data}" alt="{html.escape(alt)}">'
 
 
-def _figure(out: Path, name: str, alt: str, draw=None) -> str:
+def _figure(out: Path, name: str, alt: str, draw=None, *, dpi: int = 80) -> str:
     """A PNG figure in the page: the run's ``figures/<name>.png`` when it wrote one, else ``draw()``
-    (a matplotlib Figure, or None) drawn now and embedded (no file written)."""
+    (a matplotlib Figure, or None) drawn now at ``dpi`` and embedded (no file written)."""
     path = out / "figures" / f"{name}.png"
     if path.exists():
         return _image(path, alt)
@@ -67,7 +67,7 @@ def _figure(out: Path, name: str, alt: str, draw=None) -> str:
         return '<p class="note">(no figure: this stage produced no result)</p>'
     from synergysim.report.figures import figure_png
 
-    data = base64.b64encode(figure_png(figure)).decode("ascii")
+    data = base64.b64encode(figure_png(figure, dpi=dpi)).decode("ascii")
     return f'<img src="data:image/png;base64,{data}" alt="{html.escape(alt)}">'
 
 
@@ -187,7 +187,8 @@ def _calibration_section(out: Path, tables: dict, extras: dict, config: dict) ->
     from synergysim.report.figures import calibration_figure
 
     parts.append(_figure(out, "calibration", "measured vs predicted torque",
-                         lambda: calibration_figure(tables.get("calibration_predictions"), tables.get("calibration_fit"))))
+                         lambda: calibration_figure(tables.get("calibration_predictions"), tables.get("calibration_fit")),
+                         dpi=int(config.get("report", {}).get("dpi", 80))))
     if len(fit):
         shown = fit.drop(columns=["osim"], errors="ignore")
         parts.append("<h3>Fit, cross-validation and the uncalibrated model</h3><p>R², RMSE (N·m and % of the subject's "
@@ -395,10 +396,11 @@ def write_report(out) -> Path:
         from synergysim.report.closed_loop_section import closed_loop_section
         body.append(closed_loop_section(out, tables, config, dpi=int(config.get("report", {}).get("dpi", 80))))
     leg = (lambda: leg_figure(read_document(out, "leg_geometry") or None)) if config.get("report", {}).get("leg_picture", True) else None
+    dpi = int(config.get("report", {}).get("dpi", 80))
     if joint == "knee":
-        body.append(f'<h2 id="leg">The leg</h2>{_figure(out, "leg", "leg picture", leg)}' + _muscle_map(provenance.get("model")))
+        body.append(f'<h2 id="leg">The leg</h2>{_figure(out, "leg", "leg picture", leg, dpi=dpi)}' + _muscle_map(provenance.get("model")))
     else:  # another joint: the segment picture of the strongest trial, the model and its map
-        body.append(f'<h2 id="leg">The model</h2>{_figure(out, "leg", "segment picture", leg)}'
+        body.append(f'<h2 id="leg">The model</h2>{_figure(out, "leg", "segment picture", leg, dpi=dpi)}'
                     + _muscle_map(provenance.get("model")))
     body.append('<h2 id="failures">Failures</h2>' + (
         '<p class="ok">None: every recording was read and analysed.</p>' if failures.empty else _table(failures, max_rows=1000)))
