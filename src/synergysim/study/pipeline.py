@@ -17,8 +17,8 @@ from pathlib import Path
 import pandas as pd
 
 from synergysim.errors import InputError
+from synergysim.report.figure_data import figure_data_npz, localisation_file_name
 from synergysim.study import stages
-from synergysim.report.figure_data import localisation_file_name, figure_data_npz
 from synergysim.study.calibration import calibration_mode, tables as calibration_tables
 from synergysim.study.config import section_hash
 from synergysim.study.executors import run_units, study_unit

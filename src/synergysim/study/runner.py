@@ -193,7 +193,7 @@ def _write_outputs(out: Path, result: StudyResult) -> Path:
     """Tables, figures, OpenSim files, the leg geometry, config, provenance and the report, each
     written atomically."""
     from synergysim.report import write_report
-    from synergysim.report.figure_data import localisation_file_name, figure_data_npz, spectrum_data
+    from synergysim.report.figure_data import figure_data_npz, localisation_file_name, spectrum_data
     from synergysim.report.figures import write_figures
 
     for name, table in result.tables.items():
