@@ -36,7 +36,7 @@ def test_each_subject_is_calibrated_and_validated(calibrated_run):
     assert set(predictions["fold"]) == {"fit", "cv"} and len(predictions) == 2 * 2 * 24
     for name in ("calibration_fit", "calibration_parameters", "calibration_predictions"):
         assert (out / f"{name}.parquet").is_file() and (out / f"{name}.csv").is_file()
-    assert (out / "figures" / "calibration.png").is_file()
+    assert 'alt="measured vs predicted torque"' in (out / "report.html").read_text()  # the figure, in the page
 
 
 def test_the_calibrated_model_computes_the_subjects_torques(calibrated_run):

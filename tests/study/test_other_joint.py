@@ -46,7 +46,7 @@ def test_the_ankle_study_runs_end_to_end(ankle_run):
     assert "agonist_share_natural" in comparison and "quadriceps_share_natural" not in comparison
     report = (out / "report.html").read_text()
     assert "Ankle torque per trial" in report and "plantarflexion torque positive" in report
-    assert (out / "figures" / "leg.png").exists()  # the segment picture of the strongest trial
+    assert '<img src="data:image/png;base64,' in report and 'alt="segment picture"' in report  # of the strongest trial
 
 
 def test_trial_torques_equal_the_torque_command(ankle_run):

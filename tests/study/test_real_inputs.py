@@ -165,8 +165,8 @@ def test_each_sheet_of_a_workbook_is_a_recording_of_its_own(varied_study, varied
     from synergysim.study.store import file_sha256
 
     assert set(sheets["sha256"]) == {file_sha256(varied_study[0] / "Seated/p3/book.xlsx")}
-    figures = {p.name for p in (out / "figures" / "localisation").glob("Seated__p3__book.xlsx*.png")}
-    assert figures == {"Seated__p3__book.xlsx[0deg].png", "Seated__p3__book.xlsx[60deg].png"}
+    figures = {p.name for p in (out / "figures" / "localisation").glob("Seated__p3__book.xlsx*.npz")}  # figure data
+    assert figures == {"Seated__p3__book.xlsx[0deg].npz", "Seated__p3__book.xlsx[60deg].npz"}
 
 
 def test_a_recording_without_a_subject_is_its_own_with_a_warning_in_the_table_and_report(varied_run):
