@@ -110,13 +110,24 @@ def test_report_renders_from_stored_results_alone(run_with_a_failure, tmp_path):
 
 #: In the page: open every folded figure, wait for them to be drawn, then each chart's data (its
 #: uPlot instance's arrays) and each recording's trials as the page holds them.
-READ_CHARTS = """new Promise(resolve => {
+READ_CHARTS = r"""new Promise(resolve => {
   document.querySelectorAll("details").forEach(d => { d.open = true; });
   setTimeout(() => resolve({
     charts: Object.fromEntries(Object.entries(window.synergysimCharts).map(([k, u]) => [k, u.data.map(a => Array.from(a))])),
     trials: Object.fromEntries(Object.entries(window.synergysimFigureData.localisation).map(([k, d]) => [k, d.trials])),
     canvases: document.querySelectorAll("div.chart canvas").length}), 800);
-})"""
+}).then(page => interact().then(interaction => ({...page, interaction})));
+function interact() {  // hover a recording's first trial on the torque chart; zoom one localisation panel
+  const charts = window.synergysimCharts, [torques] = Object.keys(charts).filter(k => k.startsWith("torques:")).sort();
+  const u = charts[torques];
+  u.setCursor({left: u.valToPos(0, "x"), top: 20});
+  const legend = [...u.root.querySelectorAll(".u-legend .u-series")].map(
+    row => [row.querySelector(".u-label").textContent, row.querySelector(".u-value").textContent]);
+  const [emg] = Object.keys(charts).filter(k => k.endsWith(":emg")).sort(), stem = emg.slice(0, -4);
+  charts[emg].setScale("x", {min: 1.0, max: 2.5});  // uPlot applies it in a moment
+  return new Promise(resolve => setTimeout(() => resolve({torques, legend, zoomed: ["spectrogram", "curve", "emg"].map(
+    p => [charts[stem + ":" + p].scales.x.min, charts[stem + ":" + p].scales.x.max])}), 200));
+}"""
 
 
 def test_report_passes_the_browser_test(run_with_a_failure, tmp_path):
@@ -164,6 +175,14 @@ def test_report_passes_the_browser_test(run_with_a_failure, tmp_path):
     angles, *cosine = charts["similarity:cosine_mean"]
     np.testing.assert_allclose(cosine[0], similarity.sort_values("knee_angle_deg")["cosine_mean"], rtol=1e-12)
     assert page["value"]["canvases"] >= 3 * len(recordings) + 7 + 2
+    # interactive: hovering a trial gives its recording, number and torque; a recording's panels zoom together
+    interaction = page["value"]["interaction"]
+    first = torques[torques["subject"] == interaction["torques"].split(":", 1)[1]].sort_values(
+        ["knee_angle_deg", "trial", "recording"]).iloc[0]
+    legend = dict(interaction["legend"])
+    assert legend["trial"] == f"{first['recording']} trial {first['trial']} ({first['knee_angle_deg']:g}°)"
+    assert legend["model, active (N·m)"] == f"{float(first['active_torque_nm']):.4g}", legend
+    assert interaction["zoomed"] == [[1.0, 2.5]] * 3
 
 
 def test_browser_check_catches_errors_and_broken_images(tmp_path):
