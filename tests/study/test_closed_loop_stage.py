@@ -170,8 +170,7 @@ def test_the_report_has_the_section_and_its_figures(run_on):
     assert 'alt="closed loop holds"' in section and 'alt="closed loop inputs"' in section
     assert 'alt="closed loop across angles"' in section and "One drive across knee angles" in section
     assert "Fitted inputs by knee angle" in section and "zero_drive_rmse" in section and "feedback_share" in section
-    for name in ("closed_loop_holds", "closed_loop_inputs", "closed_loop_across_angles"):
-        assert (out / "figures" / f"{name}.png").is_file()
+    assert not list((out / "figures").glob("closed_loop*.png"))  # drawn into the page; files on request ([report] figures)
 
 
 def test_the_report_is_written_again_from_the_tables_alone(run_on, tmp_path):
