@@ -217,10 +217,10 @@
       var panel = document.createElement("div");
       panel.className = "chart-panel";
       el.appendChild(panel);
-      title(panel, "subject " + s.subject);
-      var x = s.trial.map(function (_, i) { return i; });
+      title(panel, "subject " + s.subject + ": " + (LABELS.torque || "torque (N·m)"));
+      var x = s.x;
       var flagged = s.model.map(function (v, i) { return s.submaximal[i] ? v : null; });
-      var series = [{label: "trial", value: function (u, i) {
+      var series = [{label: "trial", value: function (u, v, si, i) {
         return i == null || s.angle[i] == null ? "–" : s.recording[i] + " trial " + s.trial[i] + " (" + s.angle[i] + "°)"; }},
         {label: "model, active (N·m)", stroke: colour(0), fill: "rgba(31,119,180,0.5)", paths: bars(0.7), points: {show: false},
          value: function (u, v) { return fmt(v, 4); }},
@@ -234,15 +234,16 @@
         series.push({label: "muscle torque (N·m)", show: false, value: function (u, v) { return fmt(v, 4); }});
         data.push(s.muscle);
       }
-      var groups = [];  // the middle trial of each angle labels the axis
+      var groups = [];  // each angle's trials; the middle of each labels the axis with the angle
       s.angle.forEach(function (a, i) { if (i === 0 || a !== s.angle[i - 1]) groups.push([i, i]); else groups[groups.length - 1][1] = i; });
+      var centres = groups.map(function (g) { return (x[g[0]] + x[g[1]]) / 2; });
       var all = s.model.concat(s.measured || []).concat([0]);
       make(panel, "torques:" + s.subject, {
-        width: w, height: 240, scales: {x: {time: false, range: [-0.7, x.length - 0.3]}, y: {range: range(all, 0.08)}},
+        width: w, height: 240, scales: {x: {time: false, range: [x[0] - 0.7, x[x.length - 1] + 0.7]}, y: {range: range(all, 0.08)}},
         axes: [{label: (LABELS.angle || "angle (deg)") + "; trials left to right",
-                splits: function () { return groups.map(function (g) { return (g[0] + g[1]) / 2; }); },
-                values: function (u, splits) { return splits.map(function (v) { var g = groups.find(function (g) { return (g[0] + g[1]) / 2 === v; }); return g ? s.angle[g[0]] + "°" : ""; }); }},
-               {label: LABELS.torque || "torque (N·m)", size: 60}],
+                splits: function () { return centres; },
+                values: function (u, splits) { return splits.map(function (v) { var k = centres.indexOf(v); return k < 0 ? "" : s.angle[groups[k][0]] + "°"; }); }},
+               {label: "N·m", size: 50}],
         series: series
       }, data);
     });

@@ -106,6 +106,13 @@ def localisation_chart(data: dict) -> dict:
     }
 
 
+def natural_key(text: str) -> list:
+    """Sort key putting ``p2`` before ``p10`` (the digits of a name compared as numbers)."""
+    import re
+
+    return [int(part) if part.isdigit() else part for part in re.split(r"(\d+)", str(text))]
+
+
 def _muscles(table) -> list[str]:
     from synergysim.report.figures import _muscles
 
@@ -149,10 +156,12 @@ def torques_chart(torques: pd.DataFrame, submaximal: pd.DataFrame | None) -> dic
     column = torque_column(data)
     has_measured = "measured_torque_nm" in data and data["measured_torque_nm"].notna().any()
     subjects = []
-    for subject in sorted(data["subject"].astype(str).unique()):
+    for subject in sorted(data["subject"].astype(str).unique(), key=natural_key):
         part = data[data["subject"].astype(str) == subject].sort_values(["knee_angle_deg", "trial", "recording"])
+        group = np.cumsum(np.r_[0, np.diff(part["knee_angle_deg"].to_numpy(float)) != 0])  # each angle's trials, a gap between
         subjects.append({
             "subject": subject,
+            "x": (np.arange(len(part)) + 0.8 * group).tolist(),
             "recording": part["recording"].astype(str).tolist(),
             "trial": [int(t) for t in part["trial"]],
             "angle": _numbers(part["knee_angle_deg"]),
