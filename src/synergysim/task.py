@@ -232,6 +232,40 @@ def knee_task() -> Task:
     return make_task("knee")
 
 
+#: The name every table of a run holds the joint angle under while the run computes (degrees,
+#: positive as the task's joint convention says); a run folder names it by the joint
+#: (:func:`angle_column`).
+TABLE_ANGLE_COLUMN = "knee_angle_deg"
+
+
+def angle_column(joint: str) -> str:
+    """The joint-angle column of a run folder's tables for a task on ``joint`` (degrees, positive
+    as the joint's convention: :data:`JOINTS`, or the coordinate's own sign).
+
+    >>> angle_column("knee"), angle_column("ankle")
+    ('knee_angle_deg', 'ankle_angle_deg')
+    """
+    return f"{joint}_angle_deg"
+
+
+def table_for_joint(table, joint: str):
+    """``table`` (a pandas DataFrame) with its angle column named for ``joint``, as a run folder
+    writes it: ``knee_angle_deg`` stays, an ankle study's becomes ``ankle_angle_deg``."""
+    written = angle_column(joint)
+    if written == TABLE_ANGLE_COLUMN or TABLE_ANGLE_COLUMN not in table.columns:
+        return table
+    return table.rename(columns={TABLE_ANGLE_COLUMN: written})
+
+
+def table_from_joint(table, joint: str):
+    """A run folder's ``table`` with its angle column named as while the run computes (the inverse
+    of :func:`table_for_joint`)."""
+    written = angle_column(joint)
+    if written == TABLE_ANGLE_COLUMN or written not in table.columns:
+        return table
+    return table.rename(columns={written: TABLE_ANGLE_COLUMN})
+
+
 def agonist_sets(task: Task) -> tuple[tuple[str, ...], tuple[str, ...]]:
     """The task's agonists (acting in its direction) and antagonists among its channels. The
     knee's extension: RF VL VM against ST BF MG (the paper's flexors; LG too when recorded).

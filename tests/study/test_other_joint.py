@@ -44,6 +44,11 @@ def test_the_ankle_study_runs_end_to_end(ankle_run):
     assert set(evolved["muscle"]) == {"MG", "LG", "TA"}
     comparison = pd.read_parquet(out / "comparison.parquet")
     assert "agonist_share_natural" in comparison and "quadriceps_share_natural" not in comparison
+    for path in out.glob("*.parquet"):  # every table names the angle by the joint (dorsiflexion positive)
+        columns = set(pd.read_parquet(path).columns)
+        assert "knee_angle_deg" not in columns, path.name
+    assert {"ankle_angle_deg"} <= set(pd.read_parquet(out / "torques.parquet").columns)
+    assert sorted(set(pd.read_parquet(out / "recordings.parquet")["ankle_angle_deg"])) == [-30.0, 10.0]
     report = (out / "report.html").read_text()
     assert "Ankle torque per trial" in report and "plantarflexion torque positive" in report
     assert '<img src="data:image/png;base64,' in report and 'alt="segment picture"' in report  # of the strongest trial
@@ -58,7 +63,7 @@ def test_trial_torques_equal_the_torque_command(ankle_run):
     for row in torques.itertuples():
         part = activations[(activations["recording"] == row.recording) & (activations["trial"] == row.trial)]
         pattern = ",".join(f"{m}={v!r}" for m, v in zip(part["muscle"], part["activation"]))
-        single = run_cli("torque", "--joint", "ankle", "--channels", "MG,LG,TA", "--angle", row.knee_angle_deg,
+        single = run_cli("torque", "--joint", "ankle", "--channels", "MG,LG,TA", "--angle", row.ankle_angle_deg,
                          "--activations", pattern, "--json")
         assert single.returncode == 0, single.stderr
         document = json.loads(single.stdout)

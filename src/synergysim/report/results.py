@@ -70,8 +70,14 @@ def read_table(out, name: str) -> pd.DataFrame:
 
 
 def read_tables(out) -> dict[str, pd.DataFrame]:
-    """Every table of a run folder (each ``OUT/<name>.parquet``), by name (:func:`read_table`)."""
-    return {path.stem: read_table(out, path.stem) for path in sorted(Path(out).glob("*.parquet"))}
+    """Every table of a run folder (each ``OUT/<name>.parquet``), by name (:func:`read_table`),
+    with the joint's angle column (``ankle_angle_deg``, ... : the joint of the run's provenance)
+    under the name the report reads (:func:`synergysim.task.table_from_joint`)."""
+    from synergysim.task import table_from_joint
+
+    joint = (read_document(out, "provenance").get("model") or {}).get("joint") or "knee"
+    return {path.stem: table_from_joint(read_table(out, path.stem), joint)
+            for path in sorted(Path(out).glob("*.parquet"))}
 
 
 def read_document(out, name: str) -> dict:

@@ -350,6 +350,7 @@ def calibrate_study(path, config=None, *, out, cv: str | None = None, normative:
     from synergysim.study.config import as_config, merge_config
     from synergysim.study.progress import Progress
     from synergysim.study.store import atomic_write_bytes, atomic_write_json, write_table
+    from synergysim.task import table_for_joint
 
     config = as_config(config)
     changes = {k: v for k, v in (("cv", cv), ("normative", normative)) if v is not None}
@@ -399,8 +400,8 @@ def calibrate_study(path, config=None, *, out, cv: str | None = None, normative:
                                 progress=progress, osim_folder="", model_options=config["model"])
     for subject, entry in result["subjects"].items():
         atomic_write_bytes(out / f"{subject}.osim", entry["osim"])
-    for name, table in tables(result).items():
-        write_table(out, name, table)
+    for name, table in tables(result).items():  # the angle column named by the task's joint
+        write_table(out, name, table_for_joint(table, task.joint))
     figure = calibration_figure(tables(result)["calibration_predictions"], tables(result)["calibration_fit"])
     if figure is not None:
         atomic_write_bytes(out / "measured_vs_predicted.png", figure_png(figure, dpi=int(config["report"]["dpi"])))

@@ -26,6 +26,7 @@ from synergysim.study.provenance import build_provenance, utc_now
 from synergysim.study.store import (
     UnitCache, atomic_write_bytes, atomic_write_json, atomic_write_text, file_sha256, write_cause, write_table,
 )
+from synergysim.task import table_for_joint
 
 __all__ = ["EXIT_OK", "EXIT_SOME_FAILED", "Progress", "StudyResult", "run_study"]
 
@@ -196,8 +197,9 @@ def _write_outputs(out: Path, result: StudyResult) -> Path:
     from synergysim.report.figure_data import figure_data_npz, localisation_file_name, spectrum_data
     from synergysim.report.figures import write_figures
 
-    for name, table in result.tables.items():
-        write_table(out, name, table)
+    joint = stages.study_task(result.config.get("model")).joint
+    for name, table in result.tables.items():  # the angle column named by the task's joint
+        write_table(out, name, table_for_joint(table, joint))
     for name in CALIBRATION_TABLES:  # the calibration of an earlier run in this folder
         if name not in result.tables:
             for suffix in (".parquet", ".csv"):
