@@ -92,3 +92,42 @@ def test_surface_pickles(surface):
     clone = pickle.loads(pickle.dumps(surface))
     pattern = np.array([0.3, 0.9, 0.2, 0.1, 0, 0, 0])
     assert clone.muscle_torque(50.0, pattern) == pytest.approx(surface.muscle_torque(50.0, pattern))
+
+
+# ------------------------------------------------------------------ per-pattern torques (issue 22)
+
+
+def test_pattern_torques_equal_muscle_torque_bit_for_bit(surface):
+    # the resting-angle search relies on it: its brackets and roots, and so the GA's results,
+    # are what muscle_torque gives to the last bit
+    rng = np.random.default_rng(11)
+    lo, hi = surface.angle_range_deg
+    _, activations = _patterns(seed=5, n=60)
+    grid = np.linspace(lo, hi, 132)
+    curves = surface.pattern_torques(activations, grid_deg=grid)
+    # any angles: the range's ends, the table's own angles, and random ones
+    angles = np.concatenate([[lo, hi], surface.angles_deg[rng.integers(0, surface.angles_deg.size, 18)],
+                             rng.uniform(lo, hi, 40)])
+    rows = np.arange(60)
+    np.testing.assert_array_equal(curves.muscle_torque(angles, rows), surface.muscle_torque(angles, activations))
+    shuffled = rng.permutation(60)
+    np.testing.assert_array_equal(curves.muscle_torque(angles, shuffled),
+                                  surface.muscle_torque(angles, activations[shuffled]))
+    # the grid's angles, every pattern at several of them (steps x patterns)
+    index = rng.integers(0, grid.size, (9, 25))
+    chosen = rng.choice(60, 25, replace=False)
+    want = surface.muscle_torque(grid[index], activations[chosen][None, :, :])
+    np.testing.assert_array_equal(curves.grid_torque(index, chosen), want)
+
+
+def test_pattern_torques_check_their_input(surface):
+    with pytest.raises(InputError, match="\\[0, 1\\]"):
+        surface.pattern_torques(np.full((3, 7), 1.5))
+    with pytest.raises(InputError, match="7 muscles"):
+        surface.pattern_torques(np.zeros((3, 5)))
+    with pytest.raises(InputError, match="range"):
+        surface.pattern_torques(np.zeros((3, 7)), grid_deg=[0.0, 170.0])
+    with pytest.raises(InputError, match="grid_deg"):
+        surface.pattern_torques(np.zeros((3, 7))).grid_torque(np.zeros((1, 3), int), np.arange(3))
+    # without the activation table every call solves the equilibrium: no per-pattern torques
+    assert TorqueSurface(surface.model, activation_step=None).pattern_torques(np.zeros((2, 7))) is None

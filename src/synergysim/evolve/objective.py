@@ -393,16 +393,48 @@ class StaticRestingAngle:
     def _down(self, net):
         return -net if self._negate else net
 
+    def _muscle(self, A):
+        """``(muscle, on_grid)`` for patterns ``A``: ``muscle(angle_deg (N,), rows (N,))`` the
+        muscle torque of patterns ``A[rows]`` at the angles, ``on_grid(index (c, m), rows (m,))``
+        that of pattern ``rows[j]`` at the grid angles ``index[:, j]`` (inside the grid).
+
+        Through the torque function's per-pattern evaluator when it has one
+        (``pattern_torques(A, grid_deg=grid)``, e.g. the fast evaluator's: each pattern carried
+        to the muscles' tables once, the grid's angles once; the same torques bit for bit), else
+        through ``muscle_torque``.
+        """
+        make = getattr(self.torque_function, "pattern_torques", None)
+        curves = make(A, grid_deg=self._grid) if make is not None else None
+        if curves is not None:
+            return ((lambda angle, rows: np.asarray(curves.muscle_torque(angle, rows), dtype=float)),
+                    (lambda index, rows: np.asarray(curves.grid_torque(index, rows), dtype=float)))
+
+        def muscle(angle, rows):
+            return np.asarray(self.torque_function.muscle_torque(angle, A[rows]), dtype=float)
+
+        def on_grid(index, rows):
+            column = np.broadcast_to(np.arange(index.shape[1]), index.shape)
+            return muscle(self._grid[index.ravel()], rows[column.ravel()]).reshape(index.shape)
+
+        return muscle, on_grid
+
+    def _net(self, muscle, angle, rows, counter):
+        """:meth:`net_torque` of patterns ``rows`` through ``muscle`` (see :meth:`_muscle`)."""
+        gravity = np.asarray(self.torque_function.gravity_moment(angle), dtype=float)
+        return self._down(muscle(angle, rows) + gravity - counter)
+
     def __call__(self, activations, *, start_angle_deg: float, counter_torque_nm: float) -> np.ndarray:
         """Resting angles (degrees) of patterns ``activations`` (k, n) released at ``start_angle_deg``."""
         A = np.atleast_2d(np.asarray(activations, dtype=float))
         n = A.shape[0]
         lo, hi = self.angle_range_deg
         start = float(start_angle_deg)
-        net_start = self.net_torque(np.full(n, start), A, counter_torque_nm)
+        muscle, on_grid = self._muscle(A)
+        everyone = np.arange(n)
+        net_start = self._net(muscle, np.full(n, start), everyone, counter_torque_nm)
         # net torque on the grid (grid angles x patterns), one vectorised call
         grid = self._grid
-        muscle_grid = np.asarray(self.torque_function.muscle_torque(grid[:, None], A[None, :, :]), dtype=float)
+        muscle_grid = on_grid(np.broadcast_to(np.arange(grid.size)[:, None], (grid.size, n)), everyone)
         net_grid = self._down(muscle_grid + self._gravity_grid[:, None] - counter_torque_nm)
         resting = np.full(n, start)
         bracket_lo = np.full(n, np.nan)
@@ -428,7 +460,8 @@ class StaticRestingAngle:
                     bracket_lo[i], bracket_hi[i] = min(near, far), max(near, far)
         todo = np.flatnonzero(np.isfinite(bracket_lo))
         if todo.size:
-            resting[todo] = self._refine(A[todo], bracket_lo[todo].copy(), bracket_hi[todo].copy(), counter_torque_nm)
+            counter = np.broadcast_to(np.asarray(counter_torque_nm, dtype=float), (n,))
+            resting[todo] = self._refine(muscle, todo, bracket_lo[todo].copy(), bracket_hi[todo].copy(), counter[todo])
         return resting
 
     def resting_angles(self, activations, *, start_angle_deg, counter_torque_nm) -> np.ndarray:
@@ -439,13 +472,20 @@ class StaticRestingAngle:
         flexion) and ``counter_torque_nm`` (N·m) arrays of shape (k,) (or scalars) for the (k, n)
         ``activations``, so the populations of many trials are evaluated in one call. Each
         pattern's answer depends only on its own inputs (no pattern affects another's).
+
+        Each pattern's net torque is taken on the grid angles it meets in its direction of
+        motion, nearest first, until it turns against the motion; the root is then refined
+        inside that one grid step. With a torque function that has per-pattern torques (the fast
+        evaluator's ``pattern_torques``) every pattern is carried to the muscles' tables once,
+        for the walk and the refinement alike.
         """
         A = np.atleast_2d(np.asarray(activations, dtype=float))
         n = A.shape[0]
         lo, hi = self.angle_range_deg
         start = np.broadcast_to(np.asarray(start_angle_deg, dtype=float), (n,)).copy()
         counter = np.broadcast_to(np.asarray(counter_torque_nm, dtype=float), (n,)).copy()
-        net_start = self.net_torque(start, A, counter)
+        muscle, on_grid = self._muscle(A)
+        net_start = self._net(muscle, start, np.arange(n), counter)
         grid = self._grid
         last = grid.size - 1
         extend, flex = net_start > 0, net_start < 0
@@ -459,20 +499,20 @@ class StaticRestingAngle:
         bracket_lo = np.full(n, np.nan)
         bracket_hi = np.full(n, np.nan)
         pending = np.flatnonzero((extend | flex) & (first >= 0) & (first <= last))
+        steps_inside = np.where(extend, first + 1, last - first + 1)  # grid angles ahead of each pattern
         done = 0
-        # walk the grid lazily, a few angles at a time: most patterns meet their zero within a few
-        # degrees of the start, so the first chunks settle them; the same first zero as a full sweep
-        for size in (4, 12, 32, grid.size):
+        # walk the grid lazily, one angle, then two, four, ... at a time (each angle evaluated once):
+        # most patterns meet their zero within a few degrees of the start, so the first rounds
+        # settle them; the same first zero as a full sweep
+        for size in self._walk_chunks(grid.size):
             if not pending.size or done > last:
                 break
+            size = min(size, int(steps_inside[pending].max()) - done)
             steps = np.arange(done, done + size)
             index = first[pending][None, :] + direction[pending][None, :] * steps[:, None]  # (c, m)
             inside = (index >= 0) & (index <= last)
-            _, column = np.nonzero(inside)  # evaluate only the grid angles inside the range
-            at = index[inside]
-            net = np.zeros(index.shape)
-            muscle = np.asarray(self.torque_function.muscle_torque(grid[at], A[pending[column]]), dtype=float)
-            net[inside] = self._down(muscle + self._gravity_grid[at] - counter[pending[column]])
+            at = np.clip(index, 0, last)  # steps beyond the range's ends are evaluated at it and ignored
+            net = self._down(on_grid(at, pending) + self._gravity_grid[at] - counter[pending][None, :])
             hit = inside & (net * sign[pending][None, :] <= 0)  # the net torque has turned against the motion
             found = hit.any(axis=0)
             step = done + np.argmax(hit, axis=0)
@@ -486,16 +526,23 @@ class StaticRestingAngle:
             pending = pending[~found & (beyond >= 0) & (beyond <= last)]
         todo = np.flatnonzero(np.isfinite(bracket_lo))
         if todo.size:
-            resting[todo] = self._refine(A[todo], bracket_lo[todo].copy(), bracket_hi[todo].copy(), counter[todo])
+            resting[todo] = self._refine(muscle, todo, bracket_lo[todo].copy(), bracket_hi[todo].copy(), counter[todo])
         return resting
 
-    def _refine(self, A, lo, hi, counter_torque_nm):
-        """Zeros of N in the brackets [lo, hi] by the Illinois method (regula falsi that halves
-        the weight of a stale end), vectorised; only unconverged patterns are evaluated.
-        ``counter_torque_nm`` is a scalar or one value per bracket."""
-        counter = np.broadcast_to(np.asarray(counter_torque_nm, dtype=float), lo.shape)
-        f_lo = self.net_torque(lo, A, counter)
-        f_hi = self.net_torque(hi, A, counter)
+    #: grid angles walked per round in :meth:`resting_angles` (a last round takes the rest; ``()``:
+    #: the whole grid in one evaluation, measured slower in ``benchmarks/bench_fitness.py``)
+    walk_chunks = (1, 2, 4, 8, 16, 32, 64)
+
+    def _walk_chunks(self, n_grid):
+        return tuple(self.walk_chunks) + (n_grid,)
+
+    def _refine(self, muscle, rows, lo, hi, counter):
+        """Zeros of N in the brackets [lo, hi] of patterns ``rows`` by the Illinois method (regula
+        falsi that halves the weight of a stale end), vectorised; only unconverged patterns are
+        evaluated. ``muscle`` as from :meth:`_muscle`, ``counter`` one value per bracket."""
+        counter = np.broadcast_to(np.asarray(counter, dtype=float), lo.shape)
+        f_lo = self._net(muscle, lo, rows, counter)
+        f_hi = self._net(muscle, hi, rows, counter)
         x = 0.5 * (lo + hi)
         side = np.zeros(lo.size)  # -1: lo was kept last time, +1: hi was kept
         todo = np.arange(lo.size)
@@ -507,7 +554,7 @@ class StaticRestingAngle:
             with np.errstate(divide="ignore", invalid="ignore"):
                 guess = (a * fb - b * fa) / denominator
             guess = np.where(np.isfinite(guess) & (guess > a) & (guess < b), guess, 0.5 * (a + b))
-            f_guess = self.net_torque(guess, A[todo], counter[todo])
+            f_guess = self._net(muscle, guess, rows[todo], counter[todo])
             same_as_lo = np.sign(f_guess) == np.sign(fa)
             # move the end with the same sign as f(guess); halve the stale end's value (Illinois)
             lo[todo] = np.where(same_as_lo, guess, a)

@@ -265,30 +265,45 @@ class TorqueSurface:
     def _table(self, table, angle):
         return np.stack([np.interp(angle, self.angles_deg, table[:, j]) for j in range(table.shape[1])], axis=-1)
 
-    def _on_grid(self, angle, muscle_act, *, fibre=True):
-        """Bilinear interpolation of the force (and, with ``fibre``, fibre-length) tables at
-        (angle, model activations); the fibre length is None without ``fibre``."""
+    def _angle_cells(self, angle):
+        """The angle half of the table interpolation: each angle's grid cell ``i`` (its lower
+        grid angle) and its fraction ``du`` (..., 1) of the way to the next."""
         step = self.angles_deg[1] - self.angles_deg[0]
         u = np.clip((angle - self.angles_deg[0]) / step, 0.0, len(self.angles_deg) - 1.000001)
         i = u.astype(int)
-        du = (u - i)[..., None]
+        return i, (u - i)[..., None]
+
+    def _activation_cells(self, muscle_act):
+        """The activation half: each model muscle's level cell ``k`` and fraction ``dv`` (from
+        its minimum activation, below which OpenSim clamps, to 1)."""
         amin = self._minimum
         v = np.clip((muscle_act - amin) / (1.0 - amin) * (len(self._levels) - 1), 0.0, len(self._levels) - 1.000001)
         k = v.astype(int)
-        dv = v - k
+        return k, v - k
+
+    def _interpolate(self, i, du, k, dv, *, fibre=True):
+        """Bilinear interpolation of the force (and, with ``fibre``, fibre-length) tables in the
+        cells of :meth:`_angle_cells` and :meth:`_activation_cells`, and the moment arms at the
+        angles; the fibre length is None without ``fibre``."""
         n_levels, n_names = self._force_table.shape[1:]
-        # flat indices of the four corners in the (angle, level, muscle) tables: one take each
+        # flat indices of the lower corners in the (angle, level, muscle) tables
         corner = (i[..., None] * n_levels + k) * n_names + np.arange(n_names)
         out = [None, None]
         for slot, table in enumerate((self._force_table, self._fibre_table) if fibre else (self._force_table,)):
-            flat = table.reshape(-1)
-            f00 = flat.take(corner)
-            f01 = flat.take(corner + n_names)
-            f10 = flat.take(corner + n_levels * n_names)
-            f11 = flat.take(corner + (n_levels + 1) * n_names)
-            out[slot] = (1 - du) * ((1 - dv) * f00 + dv * f01) + du * ((1 - dv) * f10 + dv * f11)
-        arms = (1 - du) * self._arms[i] + du * self._arms[np.minimum(i + 1, len(self.angles_deg) - 1)]
+            out[slot] = _blend(1 - du, du, 1 - dv, dv, *_corners(table, corner))
+        arms = self._arm_at(i, du)
         return out[0], out[1], arms
+
+    def _arm_at(self, i, du):
+        """Moment arms (..., n_names) in the angle cells ``i``, ``du`` (linear interpolation)."""
+        return (1 - du) * self._arms[i] + du * self._arms[np.minimum(i + 1, len(self.angles_deg) - 1)]
+
+    def _on_grid(self, angle, muscle_act, *, fibre=True):
+        """Bilinear interpolation of the force (and, with ``fibre``, fibre-length) tables at
+        (angle, model activations); the fibre length is None without ``fibre``."""
+        i, du = self._angle_cells(angle)
+        k, dv = self._activation_cells(muscle_act)
+        return self._interpolate(i, du, k, dv, fibre=fibre)
 
     # --- outputs --------------------------------------------------------------------------------
     @property
@@ -361,6 +376,15 @@ class TorqueSurface:
         force, _, arms = self._on_grid(np.broadcast_to(angle, shape), muscle_act, fibre=False)
         return (arms * force).sum(axis=-1)
 
+    def pattern_torques(self, activations, *, grid_deg=None) -> "PatternTorques | None":
+        """The muscle torque of fixed patterns at any angles and at the angles of ``grid_deg``
+        (:class:`PatternTorques`): what :meth:`muscle_torque` gives, bit for bit, with each
+        pattern's activation cells found once. None without the activation table
+        (``activation_step=None``: every call solves the equilibrium)."""
+        if self.activation_step is None:
+            return None
+        return PatternTorques(self, activations, grid_deg=grid_deg)
+
     def gravity_moment(self, angle_deg) -> np.ndarray:
         """Gravity moment about the joint, N·m, task-positive (interpolated, 1 deg table)."""
         angle = self.model.check_angle(angle_deg)
@@ -385,6 +409,92 @@ class TorqueSurface:
         data = self.__dict__.copy()
         data.pop("_gravity_spline", None)
         return data
+
+
+def _corners(table, corner):
+    """The four corners of the (angle, level, muscle) ``table`` around the flat indices
+    ``corner`` of the lower ones: (angle, level), (angle, level + 1), (angle + 1, level),
+    (angle + 1, level + 1); one take each."""
+    n_levels, n_names = table.shape[1:]
+    flat = table.reshape(-1)
+    return (flat.take(corner), flat.take(corner + n_names), flat.take(corner + n_levels * n_names),
+            flat.take(corner + (n_levels + 1) * n_names))
+
+
+def _blend(one_minus_du, du, one_minus_dv, dv, f00, f01, f10, f11):
+    """The bilinear blend of four corners: along the activation, then along the angle (the one
+    copy of the evaluator's interpolation: every path gives the same bits)."""
+    return one_minus_du * (one_minus_dv * f00 + dv * f01) + du * (one_minus_dv * f10 + dv * f11)
+
+
+class PatternTorques:
+    """The muscle torque of a set of activation patterns at any angles, for searches that ask
+    for the same patterns at many angles (the resting-angle search of
+    :class:`synergysim.evolve.StaticRestingAngle`: the walk along its angle grid, then the
+    root finding inside the bracket).
+
+    The patterns are checked and carried to the model's muscles once, and each muscle's cell in
+    the activation table (level and fraction) is found once per pattern; the grid angles' cells
+    and moment arms are found once per grid. An evaluation then only reads the table's corners
+    and blends them. The arithmetic is that of :meth:`TorqueSurface.muscle_torque` (the same
+    operations in the same order), so the torques are the same to the last bit
+    (``tests/protocol/test_protocol_fast.py``).
+
+    Parameters
+    ----------
+    surface : TorqueSurface
+        With its activation table (``activation_step`` set).
+    activations : array, shape (n_patterns, n_channels)
+        Activations in [0, 1], the task's channels (``surface.channels``).
+    grid_deg : array, shape (n_grid,), optional
+        Angles (degrees, inside the model's range) :meth:`grid_torque` evaluates at.
+    """
+
+    def __init__(self, surface: TorqueSurface, activations, *, grid_deg=None):
+        _, muscle_act = surface._model_activations(np.atleast_2d(np.asarray(activations, dtype=float)))
+        if muscle_act.ndim != 2:
+            raise InputError("activations", f"expected one pattern per row (n_patterns, {len(surface.channels)}), "
+                                            f"got shape {np.shape(activations)}")
+        self._surface = surface
+        self.n_patterns = muscle_act.shape[0]
+        n_levels, n_names = surface._force_table.shape[1:]
+        level, self._fraction = surface._activation_cells(muscle_act)
+        self._one_minus_fraction = 1 - self._fraction
+        self._column = level * n_names + np.arange(n_names)  # flat index of (level, muscle) in an angle's table
+        self._grid = None
+        if grid_deg is not None:
+            grid = np.asarray(surface.model.check_angle(np.asarray(grid_deg, dtype=float), name="grid_deg"))
+            i, du = surface._angle_cells(grid)
+            self._grid = (i * (n_levels * n_names), 1 - du, du, surface._arm_at(i, du))
+
+    def muscle_torque(self, angle_deg, rows) -> np.ndarray:
+        """Muscle torque (N·m, task-positive) of pattern ``rows[j]`` at ``angle_deg[j]``.
+
+        ``angle_deg`` (degrees, inside the model's range: not checked again) and ``rows``
+        (indices of the patterns) are 1-D arrays of one length; returns that shape.
+        """
+        surface = self._surface
+        n_levels, n_names = surface._force_table.shape[1:]
+        i, du = surface._angle_cells(np.asarray(angle_deg, dtype=float))
+        corner = (i * (n_levels * n_names))[:, None] + self._column[rows]
+        force = _blend(1 - du, du, self._one_minus_fraction[rows], self._fraction[rows],
+                       *_corners(surface._force_table, corner))
+        return (surface._arm_at(i, du) * force).sum(axis=-1)
+
+    def grid_torque(self, index, rows) -> np.ndarray:
+        """Muscle torque (N·m) of pattern ``rows[j]`` at the grid angles ``grid_deg[index[:, j]]``.
+
+        ``index`` (n_steps, n_rows) indices into ``grid_deg`` (given at construction), ``rows``
+        (n_rows,) indices of the patterns; returns (n_steps, n_rows). Every pattern's data are
+        broadcast along the steps, the grid angles' cells and moment arms read from the grid's.
+        """
+        if self._grid is None:
+            raise InputError("grid_deg", "PatternTorques was made without grid_deg; grid_torque needs it")
+        offset, one_minus_du, du, arms = self._grid
+        corner = offset[index][..., None] + self._column[rows][None]
+        force = _blend(one_minus_du[index], du[index], self._one_minus_fraction[rows][None], self._fraction[rows][None],
+                       *_corners(self._surface._force_table, corner))
+        return (arms[index] * force).sum(axis=-1)
 
 
 def _every_other(n: int) -> np.ndarray:
