@@ -7,7 +7,8 @@ import pandas as pd
 import pytest
 
 from synergysim.emg.trials import (
-    Trial, localise_trials, locate_activity, locate_recording_activity, trials_from_events, trials_from_table,
+    Trial, activity_spectrogram, localise_trials, locate_activity, locate_recording_activity, trials_from_events,
+    trials_from_table,
 )
 from synergysim.errors import InputError
 from synergysim.recording import Event, Recording
@@ -148,3 +149,57 @@ def test_a_stray_burst_in_a_rest_does_not_stretch_a_trial(make_emg):
     found = locate_recording_activity(noisy, n_trials=3)
     assert_matches_truth(found.trials, truth["trials"])
     assert any("longest are kept" in note for note in found.notes)
+
+
+# ------------------------------------------------------------------ the activity spectrogram is scipy's
+
+
+def _scipy_activity_spectrogram(emg, rate_hz, *, window_s=0.25, overlap=0.5, band_hz=(20.0, 450.0)):
+    """scipy.signal.spectrogram of every channel summed over channels, then the band: the
+    localisation's spectrogram as it was computed before issue 22 (the reference)."""
+    from scipy.signal import spectrogram
+
+    emg = np.atleast_2d(np.asarray(emg, dtype=float))
+    nperseg = max(8, int(round(window_s * rate_hz)))
+    noverlap = min(nperseg - 1, int(round(overlap * nperseg)))
+    freqs, times, power = spectrogram(emg, fs=rate_hz, window="hann", nperseg=nperseg, noverlap=noverlap,
+                                      detrend="constant", axis=-1)
+    power = power.sum(axis=0)
+    if band_hz is not None:
+        keep = (freqs >= band_hz[0]) & (freqs <= min(band_hz[1], rate_hz / 2))
+        freqs, power = freqs[keep], power[keep]
+    return freqs, times, power
+
+
+@pytest.mark.parametrize("shape, rate_hz, options", [
+    ((7, 20000), 1976.284584980237, {}),  # the paper's rate: 494-sample segments (even)
+    ((3, 6001), 1000.0, {"window_s": 0.201}),  # odd segments (201): only bin 0 counted once
+    ((1, 3001), 997.0, {}),  # one channel
+    ((2, 4000), 2000.0, {"band_hz": None}),  # every bin, with 0 and Nyquist counted once
+    ((4, 4000), 800.0, {"band_hz": (0.0, 1000.0)}),  # a band past Nyquist: clipped there
+    ((2, 4000), 1001.0, {"window_s": 0.011, "overlap": 0.0, "band_hz": None}),  # short odd segments, no overlap
+])
+def test_activity_spectrogram_is_scipys_bit_for_bit(shape, rate_hz, options):
+    rng = np.random.default_rng(sum(shape))
+    # an offset, a drift and noise per channel: the mean removed per segment matters below 2 bins
+    emg = rng.normal(0.0, 1e-5, shape) + rng.normal(0.0, 1e-3, (shape[0], 1)) + np.linspace(0, 1e-4, shape[1])
+    got = activity_spectrogram(emg, rate_hz, **options)
+    want = _scipy_activity_spectrogram(emg, rate_hz, **options)
+    for a, b in zip(got, want):
+        assert a.shape == b.shape
+        np.testing.assert_array_equal(a, b)
+    # laid out as before: the activity curve (the sum over frequencies) is the same to the last bit
+    np.testing.assert_array_equal(got[2].sum(axis=0), want[2].sum(axis=0))
+
+
+def test_localisation_is_unchanged_by_the_spectrogram_path(make_emg, monkeypatch):
+    # the whole localisation (curve, threshold, trials, notes) through scipy's spectrogram equals ours
+    import synergysim.emg.trials as trials
+
+    recording, _ = make_emg(seed=4, artefact_s=12.5)
+    ours = trials.locate_recording_activity(recording)
+    monkeypatch.setattr(trials, "activity_spectrogram", _scipy_activity_spectrogram)
+    reference = trials.locate_recording_activity(recording)
+    np.testing.assert_array_equal(ours.curve, reference.curve)
+    assert (ours.threshold, ours.snr_db, ours.notes) == (reference.threshold, reference.snr_db, reference.notes)
+    assert ours.trials == reference.trials and len(ours.trials) == 6

@@ -108,7 +108,7 @@ def activity_spectrogram(
     overlap: float = 0.5,
     band_hz: tuple[float, float] | None = (20.0, 450.0),
 ):
-    """Spectrogram of each channel (scipy.signal.spectrogram), summed over channels.
+    """Spectrogram of each channel (scipy.signal.spectrogram's), summed over channels.
 
     Parameters
     ----------
@@ -127,23 +127,54 @@ def activity_spectrogram(
     Returns
     -------
     frequencies_hz (n_freq,), times_s (n_times,) segment centres, power (n_freq, n_times) in V²/Hz.
+
+    Notes
+    -----
+    The power is ``scipy.signal.spectrogram(emg, fs=rate_hz, window="hann", nperseg,
+    noverlap, detrend="constant")`` (PSD scaling, one-sided) summed over the channels, bit
+    for bit (``tests/emg/test_trials.py``), computed with scipy's own steps (segments, mean
+    removed, Hann window, ``scipy.fft.rfft``), one channel at a time, and squared, scaled and
+    summed only in the kept band, without scipy's complex copies of every frequency
+    (``benchmarks/bench_fitness.py`` measures the localisation before and after).
     """
-    from scipy.signal import spectrogram
+    from scipy import fft as sp_fft
+    from scipy.signal import get_window
 
     emg = np.atleast_2d(np.asarray(emg, dtype=float))
     nperseg = max(8, int(round(window_s * rate_hz)))
     if nperseg > emg.shape[1]:
         raise InputError("window_s", f"a {window_s} s window is longer than the recording")
     noverlap = min(nperseg - 1, int(round(overlap * nperseg)))
-    freqs, times, power = spectrogram(
-        emg, fs=rate_hz, window="hann", nperseg=nperseg, noverlap=noverlap, detrend="constant", axis=-1
-    )
-    power = power.sum(axis=0)
+    step = nperseg - noverlap
+    win = get_window("hann", nperseg)
+    scale = 1.0 / (rate_hz * (win * win).sum())
+    freqs = sp_fft.rfftfreq(nperseg, 1 / rate_hz)
+    keep = np.ones(freqs.size, bool)
     if band_hz is not None:
         low, high = band_hz
         keep = (freqs >= low) & (freqs <= min(high, rate_hz / 2))
-        freqs, power = freqs[keep], power[keep]
-    return freqs, times, power
+    bins = np.flatnonzero(keep)
+    kept = slice(bins[0], bins[-1] + 1) if bins.size else slice(0, 0)  # a band is one run of bins
+    # one-sided density: every bin but 0 (and Nyquist for an even segment) counted twice
+    doubled = (bins > 0) & ((bins < nperseg // 2) if nperseg % 2 == 0 else True)
+    doubled = slice(None) if doubled.all() else doubled  # the EMG band: every kept bin
+    times = np.arange(nperseg / 2, emg.shape[-1] - nperseg / 2 + 1, step) / float(rate_hz)
+    total = None
+    detrended = np.empty(((emg.shape[1] - nperseg) // step + 1, nperseg))  # one channel's segments
+    for channel in emg:  # one channel at a time: its segments stay in the cache
+        # scipy.signal's steps: segments, their mean removed, the window, the real FFT
+        segments = np.lib.stride_tricks.sliding_window_view(channel, window_shape=nperseg)[::step]
+        segments = np.subtract(segments, np.mean(segments, -1, keepdims=True), out=detrended)
+        segments *= win
+        spectrum = sp_fft.rfft(segments, n=nperseg)[:, kept]  # (n_times, n_kept)
+        power = np.conjugate(spectrum) * spectrum
+        power *= scale
+        power[:, doubled] *= 2
+        # summed over the channels in their order, as numpy sums scipy's (channel, ...) array
+        total = power.real.copy() if total is None else np.add(total, power.real, out=total)
+    # (n_freq, n_times) laid out as scipy's sum was (C order after the band's selection, time-major
+    # without one), so the activity curve, its sum over frequencies, adds in the same order
+    return freqs[keep], times, (total.T if band_hz is None else np.ascontiguousarray(total.T))
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
@@ -300,12 +331,22 @@ def locate_activity(
     return result
 
 
+_THREADPOOLS = []
+
+
 def _single_thread():
     """K-means of a few hundred 1-D points is fastest on one thread (OpenMP start-up costs more
-    than the work, badly so on a loaded machine)."""
-    from threadpoolctl import threadpool_limits
+    than the work, badly so on a loaded machine).
 
-    return threadpool_limits(limits=1, user_api="openmp")
+    The thread pools are looked up once per process (``threadpoolctl.ThreadpoolController``,
+    made after scikit-learn's K-means, and so its OpenMP runtime, is imported): a look-up scans
+    every loaded library, several milliseconds in a study's process, once per recording before.
+    """
+    from threadpoolctl import ThreadpoolController
+
+    if not _THREADPOOLS:
+        _THREADPOOLS.append(ThreadpoolController())
+    return _THREADPOOLS[0].limit(limits=1, user_api="openmp")
 
 
 def _choose_k_by_silhouette(event_times, *, max_k, random_state, n_init) -> int:
