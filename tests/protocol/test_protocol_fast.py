@@ -131,3 +131,24 @@ def test_pattern_torques_check_their_input(surface):
         surface.pattern_torques(np.zeros((3, 7))).grid_torque(np.zeros((1, 3), int), np.arange(3))
     # without the activation table every call solves the equilibrium: no per-pattern torques
     assert TorqueSurface(surface.model, activation_step=None).pattern_torques(np.zeros((2, 7))) is None
+
+
+def test_grid_bounds_hold_the_torque_at_every_angle_of_their_block(surface):
+    # the resting-angle search skips the grid angles these bounds prove to keep the motion going
+    rng = np.random.default_rng(12)
+    lo, hi = surface.angle_range_deg
+    grid = np.linspace(lo, hi, 132)
+    _, activations = _patterns(seed=8, n=80)
+    curves = surface.pattern_torques(activations, grid_deg=grid)
+    rows = np.arange(80)
+    low, high, slack = curves.grid_bounds(rows)
+    torque = curves.grid_torque(np.broadcast_to(np.arange(grid.size)[:, None], (grid.size, 80)), rows)  # (grid, patterns)
+    block = np.arange(grid.size) // curves.block
+    assert low.shape == (80, block.max() + 1)
+    assert np.all(torque >= low[:, block].T - slack[:, block].T) and np.all(torque <= high[:, block].T + slack[:, block].T)
+    # and they are bounds worth having: within a few N·m of the torque's range in most blocks
+    width = (high - low)[:, block].T
+    assert np.median(width) < 0.5 * np.median(np.abs(torque)) and np.all(slack < 1e-5)
+    # a shuffled subset gets its own rows' bounds
+    chosen = rng.choice(80, 20, replace=False)
+    np.testing.assert_array_equal(curves.grid_bounds(chosen)[0], low[chosen])

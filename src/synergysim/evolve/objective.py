@@ -406,8 +406,10 @@ class StaticRestingAngle:
         make = getattr(self.torque_function, "pattern_torques", None)
         curves = make(A, grid_deg=self._grid) if make is not None else None
         if curves is not None:
+            has_bounds = callable(getattr(curves, "grid_bounds", None))
             return ((lambda angle, rows: np.asarray(curves.muscle_torque(angle, rows), dtype=float)),
-                    (lambda index, rows: np.asarray(curves.grid_torque(index, rows), dtype=float)))
+                    (lambda index, rows: np.asarray(curves.grid_torque(index, rows), dtype=float)),
+                    (lambda rows: (curves.grid_bounds(rows), curves.block)) if has_bounds else None)
 
         def muscle(angle, rows):
             return np.asarray(self.torque_function.muscle_torque(angle, A[rows]), dtype=float)
@@ -416,7 +418,7 @@ class StaticRestingAngle:
             column = np.broadcast_to(np.arange(index.shape[1]), index.shape)
             return muscle(self._grid[index.ravel()], rows[column.ravel()]).reshape(index.shape)
 
-        return muscle, on_grid
+        return muscle, on_grid, None
 
     def _net(self, muscle, angle, rows, counter):
         """:meth:`net_torque` of patterns ``rows`` through ``muscle`` (see :meth:`_muscle`)."""
@@ -429,7 +431,7 @@ class StaticRestingAngle:
         n = A.shape[0]
         lo, hi = self.angle_range_deg
         start = float(start_angle_deg)
-        muscle, on_grid = self._muscle(A)
+        muscle, on_grid, _ = self._muscle(A)
         everyone = np.arange(n)
         net_start = self._net(muscle, np.full(n, start), everyone, counter_torque_nm)
         # net torque on the grid (grid angles x patterns), one vectorised call
@@ -484,7 +486,7 @@ class StaticRestingAngle:
         lo, hi = self.angle_range_deg
         start = np.broadcast_to(np.asarray(start_angle_deg, dtype=float), (n,)).copy()
         counter = np.broadcast_to(np.asarray(counter_torque_nm, dtype=float), (n,)).copy()
-        muscle, on_grid = self._muscle(A)
+        muscle, on_grid, bounds = self._muscle(A)
         net_start = self._net(muscle, start, np.arange(n), counter)
         grid = self._grid
         last = grid.size - 1
@@ -500,34 +502,71 @@ class StaticRestingAngle:
         bracket_hi = np.full(n, np.nan)
         pending = np.flatnonzero((extend | flex) & (first >= 0) & (first <= last))
         steps_inside = np.where(extend, first + 1, last - first + 1)  # grid angles ahead of each pattern
+        # grid angles where bounds of the torque show the net torque still drives the motion: no
+        # zero there, not evaluated (all of them: no zero before the range's end)
+        skip = np.zeros(n, dtype=int)
+        if bounds is not None and pending.size:
+            skip[pending] = self._certified_steps(bounds, pending, first, direction, sign, counter, steps_inside)
+        ahead = steps_inside - skip
+        pending = pending[ahead[pending] > 0]
         done = 0
         # walk the grid lazily, one angle, then two, four, ... at a time (each angle evaluated once):
-        # most patterns meet their zero within a few degrees of the start, so the first rounds
-        # settle them; the same first zero as a full sweep
+        # most patterns meet their zero within a few degrees of the start (or of the angles
+        # skipped), so the first rounds settle them; the same first zero as a full sweep
         for size in self._walk_chunks(grid.size):
-            if not pending.size or done > last:
+            if not pending.size:
                 break
-            size = min(size, int(steps_inside[pending].max()) - done)
-            steps = np.arange(done, done + size)
-            index = first[pending][None, :] + direction[pending][None, :] * steps[:, None]  # (c, m)
+            size = min(size, int(ahead[pending].max()) - done)
+            steps = skip[pending][None, :] + np.arange(done, done + size)[:, None]  # (c, m) steps from the start
+            index = first[pending][None, :] + direction[pending][None, :] * steps
             inside = (index >= 0) & (index <= last)
             at = np.clip(index, 0, last)  # steps beyond the range's ends are evaluated at it and ignored
             net = self._down(on_grid(at, pending) + self._gravity_grid[at] - counter[pending][None, :])
             hit = inside & (net * sign[pending][None, :] <= 0)  # the net torque has turned against the motion
             found = hit.any(axis=0)
-            step = done + np.argmax(hit, axis=0)
+            step = steps[np.argmax(hit, axis=0), np.arange(pending.size)]
             rows = pending[found]
             far = grid[first[rows] + direction[rows] * step[found]]
             previous = np.clip(first[rows] + direction[rows] * (step[found] - 1), 0, last)
             near = np.where(step[found] > 0, grid[previous], start[rows])
             bracket_lo[rows], bracket_hi[rows] = np.minimum(near, far), np.maximum(near, far)
             done += size
-            beyond = first[pending] + direction[pending] * done
-            pending = pending[~found & (beyond >= 0) & (beyond <= last)]
+            pending = pending[~found & (done < ahead[pending])]
         todo = np.flatnonzero(np.isfinite(bracket_lo))
         if todo.size:
             resting[todo] = self._refine(muscle, todo, bracket_lo[todo].copy(), bracket_hi[todo].copy(), counter[todo])
         return resting
+
+    def _certified_steps(self, bounds, pending, first, direction, sign, counter, steps_inside):
+        """Grid steps each pattern of ``pending`` can pass without evaluating: the steps, from
+        its first, inside blocks of grid angles where bounds of its muscle torque (the
+        per-pattern evaluator's ``grid_bounds``), of the gravity moment (its values on the grid)
+        and the counter torque show the net torque keeps driving the motion by more than the
+        rounding of its evaluation; up to the first block without that proof (all its
+        ``steps_inside`` if there is none)."""
+        found, block = bounds(pending)
+        if found is None:
+            return np.zeros(pending.size, dtype=int)
+        low, high, slack = found  # (m, n_blocks)
+        n_grid = self._grid.size
+        starts = np.arange(0, n_grid, block)
+        g_low = np.minimum.reduceat(self._gravity_grid, starts)
+        g_high = np.maximum.reduceat(self._gravity_grid, starts)
+        c = counter[pending][:, None]
+        margin = slack + 1e-9 * (np.maximum(np.abs(g_low), np.abs(g_high))[None, :] + np.abs(c))
+        # the motion goes on while sign * N > 0; N is the torque's sign that drives the angle down
+        drives = sign[pending] * (-1.0 if self._negate else 1.0)
+        keeps_moving = np.where(drives[:, None] > 0, low + g_low - c > margin, high + g_high - c < -margin)
+        f, d = first[pending], direction[pending]
+        here = f // block
+        blocks = np.arange(starts.size)[None, :]
+        ahead = np.where(d[:, None] > 0, blocks >= here[:, None], blocks <= here[:, None])
+        stops = ahead & ~keeps_moving
+        lowest = np.argmax(stops, axis=1)  # the first such block going up, ...
+        highest = starts.size - 1 - np.argmax(stops[:, ::-1], axis=1)  # ... and going down
+        up = np.maximum(0, lowest * block - f)
+        down = np.maximum(0, f - (np.minimum((highest + 1) * block, n_grid) - 1))
+        return np.where(stops.any(axis=1), np.where(d > 0, up, down), steps_inside[pending])
 
     #: grid angles walked per round in :meth:`resting_angles` (a last round takes the rest; ``()``:
     #: the whole grid in one evaluation, measured slower in ``benchmarks/bench_fitness.py``)

@@ -405,9 +405,47 @@ class TorqueSurface:
         names = ("extensors_nm", "flexors_nm") if self.model.task.is_knee else ("agonists_nm", "antagonists_nm")
         return {names[0]: self.muscle_torque(angle_deg, on), names[1]: self.muscle_torque(angle_deg, off)}
 
+    def _grid_tables(self, grid_deg, block: int):
+        """What :class:`PatternTorques` needs of an angle grid, made once per grid and cached:
+        each angle's cell (flat offset, 1 - du, du) and moment arms, and per block of ``block``
+        consecutive angles the least and largest tendon force of every (activation cell,
+        muscle) and the least and largest moment arm of every muscle over the block's angles
+        (the bounds of :meth:`PatternTorques.grid_bounds`; None when a tendon force is negative
+        or not finite, where they would not bound the torque)."""
+        key = (np.asarray(grid_deg, dtype=float).tobytes(), int(block))
+        cache = self.__dict__.setdefault("_grid_cache", {})
+        if key not in cache:
+            grid = np.asarray(self.model.check_angle(np.asarray(grid_deg, dtype=float), name="grid_deg"))
+            n_levels, n_names = self._force_table.shape[1:]
+            i, du = self._angle_cells(grid)
+            arms = self._arm_at(i, du)
+            cells = (i * (n_levels * n_names), 1 - du, du, arms)
+            bounds = None
+            table = self._force_table
+            if np.isfinite(table).all() and table.min() >= 0.0:
+                low, high, arm_low, arm_high = [], [], [], []
+                for start in range(0, grid.size, block):
+                    rows = np.unique(np.concatenate([i[start:start + block], i[start:start + block] + 1]))
+                    least, most = table[rows].min(axis=0), table[rows].max(axis=0)  # (n_levels, n_names)
+                    low.append(np.minimum(least[:-1], least[1:]))  # over the cell's two levels
+                    high.append(np.maximum(most[:-1], most[1:]))
+                    arm_low.append(arms[start:start + block].min(axis=0))
+                    arm_high.append(arms[start:start + block].max(axis=0))
+                least, most, arm_low, arm_high = (np.stack(v) for v in (low, high, arm_low, arm_high))
+                arm_low, arm_high = arm_low[:, None, :], arm_high[:, None, :]  # (n_blocks, 1, n_names)
+                # each muscle's torque bounds per (block, activation cell): with a force >= 0 the
+                # arm's sign picks the force's end; laid out (cell, muscle, block) for the gather
+                lower = np.where(arm_low < 0, arm_low * most, arm_low * least).transpose(1, 2, 0)
+                upper = np.where(arm_high < 0, arm_high * least, arm_high * most).transpose(1, 2, 0)
+                largest = (np.maximum(np.abs(arm_low), np.abs(arm_high)) * most).max(axis=1).sum(axis=-1)
+                bounds = (np.ascontiguousarray(lower), np.ascontiguousarray(upper), 1e-9 * largest)
+            cache[key] = (cells, bounds)
+        return cache[key]
+
     def __getstate__(self):
         data = self.__dict__.copy()
         data.pop("_gravity_spline", None)
+        data.pop("_grid_cache", None)
         return data
 
 
@@ -450,6 +488,9 @@ class PatternTorques:
         Angles (degrees, inside the model's range) :meth:`grid_torque` evaluates at.
     """
 
+    #: grid angles per block of :meth:`grid_bounds`
+    block = 8
+
     def __init__(self, surface: TorqueSurface, activations, *, grid_deg=None):
         _, muscle_act = surface._model_activations(np.atleast_2d(np.asarray(activations, dtype=float)))
         if muscle_act.ndim != 2:
@@ -461,11 +502,10 @@ class PatternTorques:
         level, self._fraction = surface._activation_cells(muscle_act)
         self._one_minus_fraction = 1 - self._fraction
         self._column = level * n_names + np.arange(n_names)  # flat index of (level, muscle) in an angle's table
-        self._grid = None
+        self._level = level
+        self._grid = self._bounds = None
         if grid_deg is not None:
-            grid = np.asarray(surface.model.check_angle(np.asarray(grid_deg, dtype=float), name="grid_deg"))
-            i, du = surface._angle_cells(grid)
-            self._grid = (i * (n_levels * n_names), 1 - du, du, surface._arm_at(i, du))
+            self._grid, self._bounds = surface._grid_tables(grid_deg, self.block)
 
     def muscle_torque(self, angle_deg, rows) -> np.ndarray:
         """Muscle torque (N·m, task-positive) of pattern ``rows[j]`` at ``angle_deg[j]``.
@@ -495,6 +535,28 @@ class PatternTorques:
         force = _blend(one_minus_du[index], du[index], self._one_minus_fraction[rows][None], self._fraction[rows][None],
                        *_corners(self._surface._force_table, corner))
         return (arms[index] * force).sum(axis=-1)
+
+    def grid_bounds(self, rows):
+        """Bounds of :meth:`grid_torque` over blocks of :attr:`block` consecutive grid angles
+        (block ``b``: ``grid_deg[b * block:(b + 1) * block]``), for the patterns ``rows``.
+
+        Returns ``(low, high, slack)``, each (n_rows, n_blocks), N·m: at every angle of block
+        ``b`` the torque of pattern ``rows[j]`` lies in ``[low - slack, high + slack]``. Each
+        muscle's tendon force there is a blend of four table entries of its activation cell in
+        the block's angle cells (so between their least and largest), times a moment arm
+        between the block's least and largest; ``slack`` (1e-9 of the sum of the largest
+        terms, the same for every pattern) covers the rounding of the evaluation and of the
+        bounds, some 1e-15 of it. None when the table has no such bounds (a negative or
+        non-finite tendon force).
+        """
+        if self._bounds is None:
+            return None
+        lower, upper, slack = self._bounds  # (n_levels - 1, n_names, n_blocks) x2, (n_blocks,)
+        level = self._level[rows]  # (n_rows, n_names)
+        muscle = np.arange(level.shape[-1])
+        low = lower[level, muscle].sum(axis=1)  # (n_rows, n_blocks)
+        high = upper[level, muscle].sum(axis=1)
+        return low, high, np.broadcast_to(slack, low.shape)
 
 
 def _every_other(n: int) -> np.ndarray:
