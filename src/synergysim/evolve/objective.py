@@ -394,29 +394,33 @@ class StaticRestingAngle:
         return -net if self._negate else net
 
     def _muscle(self, A):
-        """``(muscle, on_grid)`` for patterns ``A``: ``muscle(angle_deg (N,), rows (N,))`` the
-        muscle torque of patterns ``A[rows]`` at the angles, ``on_grid(index (c, m), rows (m,))``
-        that of pattern ``rows[j]`` at the grid angles ``index[:, j]`` (inside the grid).
+        """``(muscle, on_grid, bounds)`` for patterns ``A``: ``muscle(angle_deg (N,), rows (N,))``
+        the muscle torque of patterns ``A[rows]`` at the angles; ``on_grid(index (c, m), rows
+        (m,), inside)`` that of pattern ``rows[j]`` at the grid angles ``index[:, j]`` (where
+        ``inside``, 0 elsewhere, or anything: ignored there); ``bounds(rows)`` the evaluator's
+        bounds of the torque over blocks of grid angles and the block size, or None.
 
         Through the torque function's per-pattern evaluator when it has one
         (``pattern_torques(A, grid_deg=grid)``, e.g. the fast evaluator's: each pattern carried
         to the muscles' tables once, the grid's angles once; the same torques bit for bit), else
-        through ``muscle_torque``.
+        through ``muscle_torque`` (no bounds).
         """
         make = getattr(self.torque_function, "pattern_torques", None)
         curves = make(A, grid_deg=self._grid) if make is not None else None
         if curves is not None:
             has_bounds = callable(getattr(curves, "grid_bounds", None))
             return ((lambda angle, rows: np.asarray(curves.muscle_torque(angle, rows), dtype=float)),
-                    (lambda index, rows: np.asarray(curves.grid_torque(index, rows), dtype=float)),
+                    (lambda index, rows, inside: np.asarray(curves.grid_torque(index, rows), dtype=float)),
                     (lambda rows: (curves.grid_bounds(rows), curves.block)) if has_bounds else None)
 
         def muscle(angle, rows):
             return np.asarray(self.torque_function.muscle_torque(angle, A[rows]), dtype=float)
 
-        def on_grid(index, rows):
-            column = np.broadcast_to(np.arange(index.shape[1]), index.shape)
-            return muscle(self._grid[index.ravel()], rows[column.ravel()]).reshape(index.shape)
+        def on_grid(index, rows, inside):
+            _, column = np.nonzero(inside)  # only the grid angles inside the range
+            out = np.zeros(index.shape)
+            out[inside] = muscle(self._grid[index[inside]], rows[column])
+            return out
 
         return muscle, on_grid, None
 
@@ -436,7 +440,8 @@ class StaticRestingAngle:
         net_start = self._net(muscle, np.full(n, start), everyone, counter_torque_nm)
         # net torque on the grid (grid angles x patterns), one vectorised call
         grid = self._grid
-        muscle_grid = on_grid(np.broadcast_to(np.arange(grid.size)[:, None], (grid.size, n)), everyone)
+        muscle_grid = on_grid(np.broadcast_to(np.arange(grid.size)[:, None], (grid.size, n)), everyone,
+                              np.ones((grid.size, n), bool))
         net_grid = self._down(muscle_grid + self._gravity_grid[:, None] - counter_torque_nm)
         resting = np.full(n, start)
         bracket_lo = np.full(n, np.nan)
@@ -521,7 +526,7 @@ class StaticRestingAngle:
             index = first[pending][None, :] + direction[pending][None, :] * steps
             inside = (index >= 0) & (index <= last)
             at = np.clip(index, 0, last)  # steps beyond the range's ends are evaluated at it and ignored
-            net = self._down(on_grid(at, pending) + self._gravity_grid[at] - counter[pending][None, :])
+            net = self._down(on_grid(at, pending, inside) + self._gravity_grid[at] - counter[pending][None, :])
             hit = inside & (net * sign[pending][None, :] <= 0)  # the net torque has turned against the motion
             found = hit.any(axis=0)
             step = steps[np.argmax(hit, axis=0), np.arange(pending.size)]
