@@ -92,3 +92,25 @@ def test_per_pattern_torques_equal_the_generic_path_on_fresh_cases(knee):
         np.testing.assert_array_equal(got, want)
         np.testing.assert_array_equal(fast(A, start_angle_deg=float(start[0]), counter_torque_nm=40.0),
                                       generic(A, start_angle_deg=float(start[0]), counter_torque_nm=40.0))
+
+
+def test_several_sign_changes_ahead_stop_at_the_first_as_the_generic_path(knee):
+    # patterns whose net torque changes sign more than once in the direction of motion: the walk
+    # (and the angles its bounds pass) must stop at the first zero met, as the generic walk does
+    from synergysim.evolve import StaticRestingAngle
+
+    rng = np.random.default_rng(3)
+    fast, generic = StaticRestingAngle(knee), StaticRestingAngle(_Generic(knee))
+    grid = fast._grid
+    A = rng.random((8000, 7)) * (rng.random((8000, 7)) < 0.7)
+    counter = rng.uniform(-40.0, 80.0, 8000)
+    start = rng.uniform(*knee.angle_range_deg, 8000)
+    net = fast.net_torque(grid[None, :], A[:, None, :], counter[:, None])  # (patterns, grid)
+    moving = np.sign(fast.net_torque(start, A, counter))
+    ahead = np.where(moving[:, None] > 0, grid[None, :] < start[:, None], grid[None, :] > start[:, None])
+    changes = np.array([np.count_nonzero(np.diff(np.sign(row[mask]))) for row, mask in zip(net, ahead)])
+    several = np.flatnonzero(changes >= 2)
+    assert several.size >= 20
+    got = fast.resting_angles(A[several], start_angle_deg=start[several], counter_torque_nm=counter[several])
+    want = generic.resting_angles(A[several], start_angle_deg=start[several], counter_torque_nm=counter[several])
+    np.testing.assert_array_equal(got, want)
