@@ -152,3 +152,43 @@ def test_grid_bounds_hold_the_torque_at_every_angle_of_their_block(surface):
     # a shuffled subset gets its own rows' bounds
     chosen = rng.choice(80, 20, replace=False)
     np.testing.assert_array_equal(curves.grid_bounds(chosen)[0], low[chosen])
+
+
+def _model_variants():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "model" / "variants.py"
+    spec = importlib.util.spec_from_file_location("synergysim_test_model_variants_fast", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.parametrize("variant", ["millard", "degroote", "lumped_hamstrings_gastroc"])
+def test_pattern_torques_and_resting_angles_on_other_muscle_classes(variant, knee_model, tmp_path):
+    # OpenSim-tabled muscle classes and a lumped muscle (a mean of channels): the per-pattern path
+    # is still muscle_torque's, and the resting-angle search through it the generic one's
+    from synergysim.evolve import StaticRestingAngle
+    from synergysim.model import load_model
+    from synergysim.protocol import knee_torque_function
+
+    osim = _model_variants().build_variant(variant, knee_model.export(tmp_path / "knee.osim"), tmp_path)
+    surface = TorqueSurface(load_model(osim))
+    rng = np.random.default_rng(21)
+    lo, hi = surface.angle_range_deg
+    A = rng.random((120, 7)) * (rng.random((120, 7)) < 0.8)
+    angles = rng.uniform(lo, hi, 120)
+    curves = surface.pattern_torques(A)
+    np.testing.assert_array_equal(curves.muscle_torque(angles, np.arange(120)), surface.muscle_torque(angles, A))
+
+    knee = knee_torque_function(surface.model, surface)
+
+    class Generic:  # the same knee without per-pattern torques
+        angle_range_deg, channels, torque_angle_sign = knee.angle_range_deg, knee.channels, knee.torque_angle_sign
+        muscle_torque, gravity_moment = knee.muscle_torque, knee.gravity_moment
+
+    start, counter = rng.uniform(lo, hi, 120), rng.uniform(-60.0, 120.0, 120)
+    np.testing.assert_array_equal(
+        StaticRestingAngle(knee).resting_angles(A, start_angle_deg=start, counter_torque_nm=counter),
+        StaticRestingAngle(Generic()).resting_angles(A, start_angle_deg=start, counter_torque_nm=counter))
