@@ -7,7 +7,8 @@
 - :class:`TorqueSurface`: a fast vectorised static evaluator (moment-arm and length tables from
   OpenSim; Thelen2003 equilibrium in numpy, other muscle classes tabled from OpenSim's own
   equilibrium), held to :func:`isometric_knee_torque` by tests; :func:`torque_surface` caches one
-  per model;
+  per model; its :class:`PatternTorques` (``TorqueSurface.pattern_torques``) evaluates fixed
+  patterns at many angles with each pattern placed in the tables once (the resting-angle search);
 - :func:`knee_torque_function`: the torque function the searches of :mod:`synergysim.evolve` take;
 - :func:`release_knee`: forward dynamics with the knee free (from :mod:`synergysim.model`).
 
@@ -20,7 +21,7 @@ from __future__ import annotations
 from synergysim.protocol.counter_torque import (
     COUNTER_TORQUE_SEARCHES, CounterTorqueResult, ReleaseResult, counter_torque_protocol, release_knee,
 )
-from synergysim.protocol.fast import TorqueSurface, solve_thelen_equilibrium, torque_surface
+from synergysim.protocol.fast import PatternTorques, TorqueSurface, solve_thelen_equilibrium, torque_surface
 from synergysim.protocol.gravity import gravity_moment, holding_counter_torque
 from synergysim.protocol.isometric import MuscleTorque, TorqueResult, isometric_knee_torque
 from synergysim.protocol.torque_function import ModelKnee, knee_torque_function
@@ -29,7 +30,7 @@ from synergysim.protocol.torque_function import ModelKnee, knee_torque_function
 TORQUE_METHODS = ("static", "counter-torque")
 
 __all__ = [
-    "COUNTER_TORQUE_SEARCHES", "CounterTorqueResult", "ModelKnee", "MuscleTorque", "ReleaseResult",
+    "COUNTER_TORQUE_SEARCHES", "CounterTorqueResult", "ModelKnee", "MuscleTorque", "PatternTorques", "ReleaseResult",
     "TORQUE_METHODS", "TorqueResult", "TorqueSurface", "counter_torque_protocol", "gravity_moment",
     "holding_counter_torque",
     "isometric_knee_torque", "knee_torque_function", "release_knee", "solve_thelen_equilibrium", "torque_surface",
