@@ -206,3 +206,15 @@ def test_study_evolve_batched_option(opensim_knee):
     cmaes = load_config(None, overrides={"evolve": {"solver": "cmaes", "batched": True}})
     with pytest.raises(InputError, match="batched"):
         evolve_batched(cmaes["evolve"])
+
+
+def test_duplicate_elimination_keeps_the_first_new_rows_in_order():
+    # pymoo's rule: an offspring equal to a parent or to an earlier offspring is dropped; -0.0 == 0.0
+    from synergysim.evolve.batched import _drop_duplicates
+
+    existing = np.array([[0.0, 1.0], [0.5, 0.5]])
+    candidates = np.array([[0.5, 0.5], [0.2, 0.3], [-0.0, 1.0], [0.2, 0.3], [0.3, 0.2], [0.2, 0.3]])
+    np.testing.assert_array_equal(_drop_duplicates(candidates, existing), [[0.2, 0.3], [0.3, 0.2]])
+    assert _drop_duplicates(candidates[:0], existing).shape == (0, 2)
+    np.testing.assert_array_equal(_drop_duplicates(candidates, existing[:0]),
+                                  [[0.5, 0.5], [0.2, 0.3], [-0.0, 1.0], [0.3, 0.2]])
