@@ -1,8 +1,8 @@
 """No dynamometer: the maximal knee-extension torque-angle curve calibrated to normative values.
 
-The built-in model's (gait2392's whole knee) maximal isometric extension torque peaks near 30
-degrees of flexion at 233 N·m (3.1 N·m/kg of gait2392's 75.16 kg) and falls to 200 N·m at 60
-degrees, while in vivo it peaks in mid-range. Šarabon et
+The built-in model's (gait2392's whole knee) maximal isometric extension torque peaks at 35
+degrees of flexion at 236 N·m (3.1 N·m/kg of gait2392's 75.16 kg; ``synergysim model curves``)
+and falls to 207 N·m at 60 degrees, while in vivo it peaks in mid-range. Šarabon et
 al. (2021) pooled 411 studies (13,893 participants) of isometric knee strength into body-mass
 normalised reference values per knee-angle condition; the 95 % confidence intervals of knee
 extension torque for healthy adults (:data:`NORMATIVE_EXTENSION_NM_PER_KG`):
