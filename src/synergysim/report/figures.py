@@ -57,7 +57,7 @@ def short_label(text, width: int = 32) -> str:
 
 #: The knee's axis labels (the paper's task).
 KNEE_LABELS = {"joint": "knee", "angle": "knee flexion (deg)", "torque": "knee extension torque (N·m)",
-               "Torque": "Knee torque", "agonists": "quadriceps"}
+               "Torque": "Knee torque", "agonists": "quadriceps", "positive": "extension"}
 
 
 def task_labels(config: dict | None = None) -> dict:
@@ -73,10 +73,10 @@ def task_labels(config: dict | None = None) -> dict:
         task = make_task(joint, task=direction, channels=section.get("channels") or None)
     except InputError:  # an unusable [model] section was refused before the run; label plainly
         return {"joint": str(joint), "angle": f"{joint} angle (deg)", "torque": f"{joint} torque (N·m)",
-                "Torque": f"{str(joint).capitalize()} torque", "agonists": "agonists"}
+                "Torque": f"{str(joint).capitalize()} torque", "agonists": "agonists", "positive": "the task's direction"}
     angle = f"{task.joint} {task.positive_angle}" if task.positive_angle != "coordinate" else f"{task.joint} angle"
     return {"joint": task.joint, "angle": f"{angle} (deg)", "torque": f"{task.joint} {task.positive} torque (N·m)",
-            "Torque": f"{task.joint.capitalize()} torque", "agonists": "agonists"}
+            "Torque": f"{task.joint.capitalize()} torque", "agonists": "agonists", "positive": task.positive}
 
 
 def _muscles(table) -> list[str]:
@@ -303,10 +303,13 @@ def spectrum_figure(spectrum, cutoff_hz):
     return figure
 
 
-def calibration_figure(predictions, fit=None):
-    """Measured vs predicted knee torque (plateau minus rest, N·m) per subject: the calibrated leg's
-    cross-validated predictions (filled; or its fit when there is no cross-validation, open) and
-    the uncalibrated generic model's (grey crosses), with the line of identity."""
+def calibration_figure(predictions, fit=None, *, labels=KNEE_LABELS):
+    """Measured torque (plateau minus rest) against the model's active torque (its torque at the
+    trial's activations minus at rest in the same posture; the ``calibration_predictions`` table's
+    ``measured_nm`` and ``predicted_nm``, N·m, positive in the task's direction) per subject: the
+    calibrated leg's cross-validated predictions (filled; or its fit when there is no
+    cross-validation, open) and the uncalibrated generic model's (grey crosses), with the line of
+    identity. The normative values a curve was fitted to (fold ``normative``) are not drawn."""
     if predictions is None or not len(predictions):
         return None
     data = predictions[predictions["fold"].isin(["fit", "cv"])]  # not the normative values a curve was fitted to
@@ -314,9 +317,10 @@ def calibration_figure(predictions, fit=None):
         return None
     subjects = sorted(data["subject"].astype(str).unique())
     metrics = {} if fit is None or not len(fit) else {str(r.subject): r for r in fit.itertuples()}
+    positive = labels.get("positive", "extension")
     columns = min(len(subjects), 4)
     rows = int(np.ceil(len(subjects) / columns))
-    figure, axes = _subplots(rows, columns, figsize=(3.4 * columns, 3.2 * rows), squeeze=False)
+    figure, axes = _subplots(rows, columns, figsize=(3.4 * columns, 3.4 * rows), squeeze=False)
     for axis in axes.flat[len(subjects):]:
         axis.set_visible(False)
     for axis, subject in zip(axes.flat, subjects):
@@ -336,16 +340,16 @@ def calibration_figure(predictions, fit=None):
         pad = 0.05 * (high - low or 1.0)
         axis.plot([low - pad, high + pad], [low - pad, high + pad], color="k", lw=0.8)
         row = metrics.get(subject)
-        title = f"subject {subject}"
+        title = f"subject {short_label(subject)}"
         if row is not None:
             r2 = row.cv_r2 if len(cv) else row.r2
             title += f"\nR² {r2:.2f} ({'held out' if len(cv) else 'fit'}), uncalibrated {row.generic_r2:.2f}"
         axis.set_title(title, fontsize=9)
-        axis.set_xlabel("measured torque (N·m)")
-        axis.set_ylabel("predicted torque (N·m)")
+        axis.set_xlabel(f"measured torque, plateau − rest\n(N·m, {positive} positive)", fontsize=8)
+        axis.set_ylabel(f"model's active torque\n(N·m, {positive} positive)", fontsize=8)
         axis.grid(alpha=0.3)
     axes.flat[0].legend(fontsize=7, loc="upper left")
-    figure.suptitle("Knee torque, measured (plateau - rest) vs predicted", fontsize=10)
+    figure.suptitle(f"{labels.get('Torque', 'Knee torque')}: measured vs the model's active torque", fontsize=10)
     return figure
 
 
@@ -364,7 +368,8 @@ def figure_builders(tables: dict, extras: dict, *, config: dict) -> dict:
                                               vaf_threshold=config["synergies"].get("vaf_threshold")),
     }
     if "calibration_predictions" in tables:
-        builders["calibration"] = lambda: calibration_figure(tables["calibration_predictions"], tables.get("calibration_fit"))
+        builders["calibration"] = lambda: calibration_figure(tables["calibration_predictions"], tables.get("calibration_fit"),
+                                                             labels=labels)
     if config["report"]["leg_picture"]:  # the leg about the knee; another joint's two segments
         builders["leg"] = lambda: leg_figure(extras.get("leg"))
     if "closed_loop_fit" in tables:

@@ -33,6 +33,7 @@ details{margin:.4em 0}summary{cursor:pointer}pre{background:#f7f7f7;padding:.6em
 .scroll{overflow-x:auto}.grid{display:grid;grid-template-columns:repeat(auto-fill,minmax(240px,1fr));gap:.8em}.kv td{text-align:left}
 .chart{margin:.5em 0}.chart-panel{display:inline-block;vertical-align:top;margin:0 .6em .6em 0}.chart-title{font-size:.85em;font-weight:600;margin:.3em 0 0}
 .uplot .u-legend{font-size:.78em;text-align:left}
+.calibration-parameters td{vertical-align:top}.calibration-parameters td.status{text-align:left;min-width:18em}
 """
 
 SECTIONS = (
@@ -172,37 +173,43 @@ def _calibration_section(out: Path, tables: dict, extras: dict, config: dict) ->
                      "(the middle of each 95 % confidence interval, times the body mass). A documented choice "
                      "(<code>[calibration] normative = true</code>), not the default.</p>")
     else:
-        parts.append("<p>Model: <b>calibrated to the dynamometer</b>, per subject: strength scales per muscle group, "
-                     "optimal fibre and tendon slack length scales of the knee muscles, the EMG gain of each channel "
-                     "and the shape factor A (Lloyd &amp; Besier 2003), fitted with scipy's bounded least squares on the "
-                     "fast evaluator within published bounds, then re-checked with OpenSim (the fit below is "
-                     "OpenSim's). Each calibrated subject's torques and searches use its calibrated model and "
-                     f"activations. {html.escape(str(info.get('method', '')))}</p>")
-    if len(fit):
-        models = ", ".join(f"{r.subject}: {r.model}" for r in fit.itertuples())
-        parts.append(f'<p class="note">Models: {html.escape(models)}.</p>')
+        parts.append("<p>Model: <b>calibrated to the dynamometer</b>, per subject: of the strength scales per muscle "
+                     "group, the optimal fibre and tendon slack length scales, the EMG gains and the shape factor A "
+                     "(Lloyd &amp; Besier 2003), the set the subject's trials can support (below, per subject: the set "
+                     "fitted and why), fitted with scipy's bounded least squares on the fast evaluator within "
+                     "published bounds, then re-checked with OpenSim (the fit below is OpenSim's). Each parameter's "
+                     "95 % interval is from the fit's curvature; it is identified when that interval is within "
+                     "±10 % of its value, it is off its bounds and it trades off with no other parameter. Each "
+                     "calibrated subject's torques and searches use its calibrated model and activations. "
+                     f"{html.escape(str(info.get('method', '')))}</p>")
     for subject, reason in sorted(info.get("failures", {}).items()):
         parts.append(f'<p class="bad">Subject {html.escape(str(subject))} not calibrated (generic model): '
                      f"{html.escape(str(reason))}</p>")
-    from synergysim.report.figures import calibration_figure
+    from synergysim.report.calibration_section import calibration_subjects
+    from synergysim.report.figures import calibration_figure, task_labels
 
     parts.append(_figure(out, "calibration", "measured vs predicted torque",
-                         lambda: calibration_figure(tables.get("calibration_predictions"), tables.get("calibration_fit")),
+                         lambda: calibration_figure(tables.get("calibration_predictions"), tables.get("calibration_fit"),
+                                                    labels=task_labels(config)),
                          dpi=int(config.get("report", {}).get("dpi", 80))))
     if len(fit):
-        shown = fit.drop(columns=["osim"], errors="ignore")
-        parts.append("<h3>Fit, cross-validation and the uncalibrated model</h3><p>R², RMSE (N·m and % of the subject's "
-                     "peak measured torque) and bias (predicted - measured) of the calibrated fit, of the held-out "
-                     "predictions (<code>cv_</code>) and of the uncalibrated model on the same trials "
-                     "(<code>generic_</code>).</p>" + _table(shown, max_rows=500))
-    bounds = fit[fit["bounds_hit"].fillna("").astype(str) != ""] if "bounds_hit" in fit else empty
-    if len(bounds):
-        parts.append("<p>Fits that ended on a bound: " + "; ".join(
-            f"{html.escape(str(r.subject))}: {html.escape(str(r.bounds_hit))}" for r in bounds.itertuples()) + "</p>")
+        parts.append('<p class="note">Each panel: a subject\'s measured torque (plateau minus rest) against the '
+                     "model's active torque (its torque at the trial's activations minus at rest in the same posture), "
+                     "the calibrated leg's held-out predictions in red, its fit in blue, the uncalibrated model's in "
+                     "grey.</p>" if mode != "normative" else
+                     '<p class="note">A normative calibration is fitted to no trial of the study: below, each '
+                     "subject's normative values beside the calibrated and the uncalibrated model.</p>")
+    parts.append(calibration_subjects(tables, extras))
+    if len(fit):
+        shown = fit.drop(columns=["osim", "parameter_set_reason", "confounded"], errors="ignore")
+        parts.append("<details><summary>The fit table (R², RMSE in N·m and % of the subject's peak measured torque, "
+                     "bias = predicted - measured, of the calibrated fit, of the held-out predictions "
+                     "(<code>cv_</code>) and of the uncalibrated model on the same trials (<code>generic_</code>))"
+                     "</summary>" + _table(shown, max_rows=500) + "</details>")
     parameters = tables.get("calibration_parameters", empty)
     if len(parameters):
-        parts.append("<details><summary>Fitted parameters (bounds, whether each ended on one, and whether the torques "
-                     "identified it)</summary>" + _table(parameters, max_rows=2000) + "</details>")
+        parts.append("<details><summary>The parameters table (every column, as stored)</summary>"
+                     + _table(parameters, max_rows=2000) + "</details>")
     if not flagged.empty:
         parts.append("<h3>Flagged torque channels</h3>" + _table(flagged[["recording", "trial", "torque_flags"]],
                                                                    max_rows=500))
