@@ -182,6 +182,7 @@ def test_a_normative_calibration_says_which_parameter_is_on_its_bound_and_why(ru
     section = _section(out)
     _check_rows(section.rows, parameters, _confounded(out))
     page = (out / "report.html").read_text()
+    assert '<h2 id="calibration">Calibration to normative values</h2>' in page
     for row in parameters[parameters["bound_hit"]].to_dict(orient="records"):
         # the note with the why, in the subject's notes, and the row pointing to it
         note = re.search(rf"<li>({re.escape(html.escape(row['name']))} is on its {row['at_bound']} bound [^<]*)</li>", page)
@@ -212,6 +213,32 @@ def test_the_figure_draws_measured_against_the_models_active_torque(runs):
     np.testing.assert_allclose(points["calibrated (held out)"], held_out[["measured_nm", "predicted_nm"]].to_numpy())
     ankle = calibration_figure(predictions, fit, labels=task_labels({"model": {"joint": "ankle"}}))
     assert ankle.axes[0].get_ylabel() == "model's active torque\n(N·m, plantarflexion positive)"
+
+
+def test_a_folder_without_intervals_is_shown_without_inventing_them(runs, tmp_path):
+    """An older run's tables (no interval, no identified or confounded columns, no parameter set,
+    extras without the subjects' notes): the report is written and says no interval was stored."""
+    import json
+    import shutil
+
+    from synergysim.report import read_table, write_report
+
+    out = tmp_path / "old"
+    shutil.copytree(runs["dynamometer"], out)
+    old = ["ci95_low", "ci95_high", "sd", "identified", "confounded_with", "relative_to"]
+    read_table(out, "calibration_parameters").drop(columns=old).to_parquet(out / "calibration_parameters.parquet")
+    read_table(out, "calibration_fit").drop(columns=["parameter_set", "parameter_set_reason", "confounded"]).to_parquet(
+        out / "calibration_fit.parquet")
+    extras = json.loads((out / "extras.json").read_text())
+    extras["calibration"].pop("subjects")
+    (out / "extras.json").write_text(json.dumps(extras))
+    write_report(out)
+    section = _section(out)
+    assert len(section.rows) == len(read_table(out, "calibration_parameters"))
+    for row in section.rows:
+        assert row["data-status"].split() == ["no-interval"] and "data-ci95-low" not in row
+        assert row["cells"][3] == "no interval" and row["cells"][-1] == "no interval stored (the run that wrote this folder gave none)"
+    assert "Parameter set fitted" not in (out / "report.html").read_text()
 
 
 READ_SECTION = """(() => {

@@ -123,7 +123,10 @@ def parameter_status(row: dict, confounded: list[dict], notes=()) -> tuple[list[
         if sets:
             text += " (" + "; ".join(_combination_text(entry) for entry in sets) + ")"
         parts.append(text)
-    if not interval:
+    if "ci95_low" not in row:  # a folder written before the calibration gave intervals
+        labels.append("no-interval")
+        parts.append("no interval stored (the run that wrote this folder gave none)")
+    elif not interval:
         labels.append("no-interval")
         parts.append("no interval: the trials leave no residual degrees of freedom, so nothing is called identified")
     elif not labels:

@@ -51,6 +51,9 @@ SECTIONS = (
     ("provenance", "Provenance"),
 )
 
+#: The calibration section's title when the legs were calibrated to normative values.
+NORMATIVE_TITLE = "Calibration to normative values"
+
 
 def _image(path: Path, alt: str) -> str:
     data = base64.b64encode(path.read_bytes()).decode("ascii")
@@ -149,7 +152,8 @@ def _calibration_section(out: Path, tables: dict, extras: dict, config: dict) ->
     empty = pd.DataFrame()
     trials = tables.get("trials", empty)
     info = extras.get("calibration")
-    parts = ['<h2 id="calibration">Calibration against the dynamometer</h2>']
+    title = NORMATIVE_TITLE if (info or {}).get("mode") == "normative" else dict(SECTIONS)["calibration"]
+    parts = [f'<h2 id="calibration">{html.escape(title)}</h2>']
     flagged = trials[trials["torque_flags"].fillna("").astype(str) != ""] if "torque_flags" in trials else empty
     if "measured_torque_unit" in trials and (trials["measured_torque_unit"] == "unscaled").any():
         parts.append('<p class="bad">The torque channel of some recordings has no unit: its values are kept in the '
@@ -314,7 +318,10 @@ def write_report(out) -> Path:
                 f'synergysim {html.escape(str(provenance.get("synergysim", "")))}. After Feldotto et al. (2022), '
                 '<i>Evaluating Muscle Synergies with EMG Data and Physics Simulation in the Neurorobotics Platform</i>.</p>')
     joint, task_line = _task(provenance.get("model"))
-    sections = [(key, f"{joint.capitalize()} torque per trial" if key == "torques" else title) for key, title in SECTIONS]
+    titles = {"torques": f"{joint.capitalize()} torque per trial"}
+    if (extras.get("calibration") or {}).get("mode") == "normative":
+        titles["calibration"] = NORMATIVE_TITLE
+    sections = [(key, titles.get(key, title)) for key, title in SECTIONS]
     if joint != "knee":
         sections = [(key, title) for key, title in sections if key != "leg"] + [("leg", "The model")]
     if "closed_loop_fit" in tables:  # the closed-loop section, after the synergies, only when the run has it
