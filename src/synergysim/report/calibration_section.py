@@ -155,7 +155,8 @@ def _parameter_table(rows: list[dict], confounded: list[dict], subject: str, not
             f'<tr data-parameter="{html.escape(name, quote=True)}" data-status="{" ".join(labels)}" {attributes}>'
             f"<td>{label}</td><td>{html.escape(_text(row.get('targets')).replace(',', ', '))}</td>"
             f'<td class="value">{_number(row.get("value"))}</td><td class="interval">{interval}</td>'
-            f"<td>{_number(row.get('generic'))}</td><td>{_number(row.get('low'))} – {_number(row.get('high'))}</td>"
+            f'<td class="num">{_number(row.get("generic"))}</td>'
+            f'<td class="num">{_number(row.get("low"))} – {_number(row.get("high"))}</td>'
             f'<td class="status">{html.escape(status)}</td></tr>')
     return (f'<div class="scroll"><table class="calibration-parameters" data-subject="{html.escape(subject, quote=True)}">'
             f"{head}{''.join(body)}</table></div>")

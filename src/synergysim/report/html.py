@@ -33,7 +33,8 @@ details{margin:.4em 0}summary{cursor:pointer}pre{background:#f7f7f7;padding:.6em
 .scroll{overflow-x:auto}.grid{display:grid;grid-template-columns:repeat(auto-fill,minmax(240px,1fr));gap:.8em}.kv td{text-align:left}
 .chart{margin:.5em 0}.chart-panel{display:inline-block;vertical-align:top;margin:0 .6em .6em 0}.chart-title{font-size:.85em;font-weight:600;margin:.3em 0 0}
 .uplot .u-legend{font-size:.78em;text-align:left}
-.calibration-parameters td{vertical-align:top}.calibration-parameters td.status{text-align:left;min-width:18em}
+.calibration-parameters td,.calibration-parameters th{text-align:left;vertical-align:top}.calibration-parameters td.status{min-width:18em}
+.calibration-parameters td.value,.calibration-parameters td.interval,.calibration-parameters td.num{text-align:right;white-space:nowrap}
 """
 
 SECTIONS = (
