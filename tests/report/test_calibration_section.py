@@ -188,7 +188,7 @@ def test_a_normative_calibration_says_which_parameter_is_on_its_bound_and_why(ru
         note = re.search(rf"<li>({re.escape(html.escape(row['name']))} is on its {row['at_bound']} bound [^<]*)</li>", page)
         assert note and "further into flexion than the bound allows" in note.group(1)
         shown = next(r for r in section.rows if r["data-parameter"] == row["name"] and r["subject"] == row["subject"])
-        assert "why: the notes above" in shown["cells"][-1]
+        assert "see the notes above" in shown["cells"][-1]
     # the normative values it was fitted to, beside the calibrated model's active torque
     predictions = read_table(out, "calibration_predictions")
     for r in predictions[predictions["subject"] == "p1"].itertuples():

@@ -114,7 +114,7 @@ def parameter_status(row: dict, confounded: list[dict], notes=()) -> tuple[list[
         where = f"its {at} bound" if at else "a bound"
         why = any(name in str(note) and "bound" in str(note) for note in notes)
         parts.append(f"on {where}" + (f" ({float(bound):g}; {_text(row.get('source'))})" if _finite(bound) else "")
-                     + ": not identified (the fit would move it beyond the bound" + ("; why: the notes above)" if why else ")"))
+                     + ": not identified (the fit would move it beyond the bound" + ("; see the notes above)" if why else ")"))
     partners = [p for p in _text(row.get("confounded_with")).split(",") if p]
     if partners:
         labels.append("confounded")
