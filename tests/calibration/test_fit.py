@@ -233,6 +233,8 @@ def test_normative_calibration_lands_in_sarabons_intervals(knee, tmp_path):
         low, high = NORMATIVE_EXTENSION_NM_PER_KG["male"][condition]
         assert low * 80 <= calibrated[angles == angle][0] <= high * 80, condition
     assert "Šarabon et al. 2021" in calibration.notes[0]
+    assert "normative calibration's own set" in calibration.parameter_set_reason  # nobody asked for it
+    assert "asked for" not in calibration.parameter_set_reason
     assert [r["name"] for r in calibration.parameters] == [
         "strength:quadriceps", "optimal_fiber_length:quadriceps", "tendon_slack_length:quadriceps"]
     for row in calibration.parameters:

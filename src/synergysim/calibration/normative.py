@@ -113,6 +113,9 @@ def calibrate_normative(model, body_mass_kg: float, *, sex: str = "male", subjec
                                       f"{model.task.joint}'s {model.task.positive}")
     data = normative_trials(body_mass_kg, sex=sex, subject=subject)
     calibration = calibrate(model, data, groups=("quadriceps",), parameters="strength+lengths", osim_path=osim_path)
+    calibration.parameter_set_reason = calibration.parameter_set_reason.replace(
+        "asked for: [calibration] parameters", "the normative calibration's own set: the quadriceps' strength and "
+        "lengths on the three normative values")
     calibration.notes.insert(0, f"calibrated to normative maximal knee-extension torques (Šarabon et al. 2021, "
                                 f"healthy adult {'men' if sex == 'male' else 'women'}, {body_mass_kg:g} kg): "
                                 + ", ".join(f"{t:.0f} N·m at {a:g} deg" for a, t in

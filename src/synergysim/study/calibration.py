@@ -345,7 +345,7 @@ def calibrate_study(path, config=None, *, out, cv: str | None = None, normative:
     dict
         :func:`json_document`.
     """
-    from synergysim.report.figures import calibration_figure, figure_png
+    from synergysim.report.figures import calibration_figure, figure_png, task_labels
     from synergysim.study import stages
     from synergysim.study.config import as_config, merge_config
     from synergysim.study.progress import Progress
@@ -402,7 +402,8 @@ def calibrate_study(path, config=None, *, out, cv: str | None = None, normative:
         atomic_write_bytes(out / f"{subject}.osim", entry["osim"])
     for name, table in tables(result).items():  # the angle column named by the task's joint
         write_table(out, name, table_for_joint(table, task.joint))
-    figure = calibration_figure(tables(result)["calibration_predictions"], tables(result)["calibration_fit"])
+    figure = calibration_figure(tables(result)["calibration_predictions"], tables(result)["calibration_fit"],
+                                labels=task_labels(config))
     if figure is not None:
         atomic_write_bytes(out / "measured_vs_predicted.png", figure_png(figure, dpi=int(config["report"]["dpi"])))
     document = json_document(result)
