@@ -32,6 +32,8 @@ def test_each_subject_is_calibrated_and_validated(calibrated_run):
     assert (fit["cv"] == "leave-one-angle-out").all()
     assert (fit["cv_r2"] >= 0.9).all() and (fit["cv_rmse_pct"] <= 10).all()
     assert (fit["cv_rmse_nm"] < fit["generic_rmse_nm"]).all()
+    for row in fit.itertuples():  # the fit's notes in the table too, not only in extras.json
+        assert row.notes.splitlines() == result.extras["calibration"]["subjects"][row.subject]["notes"]
     predictions = result.tables["calibration_predictions"]
     assert set(predictions["fold"]) == {"fit", "cv"} and len(predictions) == 2 * 2 * 24
     for name in ("calibration_fit", "calibration_parameters", "calibration_predictions"):

@@ -206,7 +206,7 @@ def _calibration_section(out: Path, tables: dict, extras: dict, config: dict) ->
                      "subject's normative values beside the calibrated and the uncalibrated model.</p>")
     parts.append(calibration_subjects(tables, extras))
     if len(fit):
-        shown = fit.drop(columns=["osim", "parameter_set_reason", "confounded"], errors="ignore")
+        shown = fit.drop(columns=["osim", "parameter_set_reason", "confounded", "notes"], errors="ignore")
         parts.append("<details><summary>The fit table (R², RMSE in N·m and % of the subject's peak measured torque, "
                      "bias = predicted - measured, of the calibrated fit, of the held-out predictions "
                      "(<code>cv_</code>) and of the uncalibrated model on the same trials (<code>generic_</code>))"

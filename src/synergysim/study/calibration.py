@@ -43,7 +43,7 @@ PARAMETER_COLUMNS = ["subject", "model", "name", "kind", "targets", "value", "ci
                      "bound_hit", "at_bound", "confounded_with", "relative_to", "generic", "low", "high", "source"]
 FIT_COLUMNS = ["subject", "model", "parameter_set", "parameter_set_reason", "n_trials", "peak_nm", "r2", "rmse_nm",
                "rmse_pct", "bias_nm", "noise_sd_nm", "cv", "cv_r2", "cv_rmse_nm", "cv_rmse_pct", "cv_bias_nm", "generic_r2",
-               "generic_rmse_nm", "generic_rmse_pct", "generic_bias_nm", "bounds_hit", "confounded", "seconds",
+               "generic_rmse_nm", "generic_rmse_pct", "generic_bias_nm", "bounds_hit", "confounded", "notes", "seconds",
                "evaluator_max_difference_nm", "osim"]
 PREDICTION_COLUMNS = ["recording", "subject", "knee_angle_deg", "angle_deg", "trial", "measured_nm", "predicted_nm",
                       "generic_nm", "fold", "held_out"]
@@ -245,6 +245,7 @@ def calibrate_subjects(activations: pd.DataFrame, trials: pd.DataFrame, model, o
                 **{f"generic_{k}": generic.get(k, float("nan")) for k in ("r2", "rmse_nm", "rmse_pct", "bias_nm")},
                 "bounds_hit": "; ".join(calibration.bounds_hit),
                 "confounded": "; ".join(pair["text"] for pair in calibration.confounded),
+                "notes": "\n".join(calibration.notes),  # one per line, as in extras.json and the report
                 "seconds": time.perf_counter() - started,
                 "evaluator_max_difference_nm": fit.get("evaluator_max_difference_nm", float("nan")),
                 "osim": f"{osim_folder}{subject}.osim"})
