@@ -137,14 +137,26 @@ class Task:
 
 
 def joint_channels(joint: str) -> tuple[str, ...]:
-    """A named joint's default channels (:data:`JOINTS`); () for a coordinate of no named joint."""
+    """A named joint's default channels (:data:`JOINTS`); () for a coordinate of no named joint.
+
+    >>> joint_channels("elbow"), joint_channels("wrist_flexion")
+    (('BB', 'BRA', 'BR', 'TB'), ())
+    """
     convention = JOINTS.get(str(joint).lower())
     return () if convention is None else convention.channels
 
 
 def parse_channels(channels, *, source: str = "channels") -> tuple[str, ...]:
     """A channel list (``"MG,LG,SOL"`` or a sequence) as a tuple of names, checked for repeats;
-    surface-EMG names are made canonical (``lateral gastrocnemius`` -> ``LG``), others kept."""
+    surface-EMG names are made canonical (``lateral gastrocnemius`` -> ``LG``), others kept.
+
+    >>> parse_channels("MG, LG,TA")
+    ('MG', 'LG', 'TA')
+    >>> parse_channels("RF,rect_fem_r")
+    Traceback (most recent call last):
+    ...
+    synergysim.errors.InputError: channels: channel RF is given twice
+    """
     from synergysim.recording import canonical_muscle_name
 
     if channels is None or channels == "" or channels == () or channels == []:
@@ -171,6 +183,21 @@ def make_task(joint: str = "knee", *, task: str | None = None, channels=None, co
     ``task``: the direction of the task's torque (default: the joint's, :data:`JOINTS`);
     ``channels``: the EMG channel set (default: the joint's); ``coordinate``: the model
     coordinate, when the joint is a named one but the model names its coordinate otherwise.
+
+    Examples
+    --------
+    A knee flexion task reports flexion torque positive; the knee's angle still grows with
+    flexion, so a positive torque now drives the angle up (``torque_sign`` +1, extension -1):
+
+    >>> flexion = make_task("knee", task="flexion")
+    >>> flexion.positive, flexion.torque_sign, knee_task().torque_sign
+    ('flexion', 1, -1)
+    >>> make_task("ankle", channels="MG,LG,TA").conventions()
+    'ankle angle deg (dorsiflexion positive); torques N·m and moment arms m, plantarflexion positive'
+    >>> make_task("ankle", task="extension")
+    Traceback (most recent call last):
+    ...
+    synergysim.errors.InputError: task: the ankle takes the tasks plantarflexion, dorsiflexion, but got 'extension'
     """
     if not isinstance(joint, str) or not joint.strip():
         raise InputError("joint", f"expected a joint (knee, elbow, ankle, hip) or a coordinate name, got {joint!r}")
@@ -203,6 +230,40 @@ def make_task(joint: str = "knee", *, task: str | None = None, channels=None, co
 def knee_task() -> Task:
     """The paper's task: knee extension, RF VL VM ST BF MG TA, RF the reference."""
     return make_task("knee")
+
+
+#: The name every table of a run holds the joint angle under while the run computes (degrees,
+#: positive as the task's joint convention says); a run folder names it by the joint
+#: (:func:`angle_column`).
+TABLE_ANGLE_COLUMN = "knee_angle_deg"
+
+
+def angle_column(joint: str) -> str:
+    """The joint-angle column of a run folder's tables for a task on ``joint`` (degrees, positive
+    as the joint's convention: :data:`JOINTS`, or the coordinate's own sign).
+
+    >>> angle_column("knee"), angle_column("ankle")
+    ('knee_angle_deg', 'ankle_angle_deg')
+    """
+    return f"{joint}_angle_deg"
+
+
+def table_for_joint(table, joint: str):
+    """``table`` (a pandas DataFrame) with its angle column named for ``joint``, as a run folder
+    writes it: ``knee_angle_deg`` stays, an ankle study's becomes ``ankle_angle_deg``."""
+    written = angle_column(joint)
+    if written == TABLE_ANGLE_COLUMN or TABLE_ANGLE_COLUMN not in table.columns:
+        return table
+    return table.rename(columns={TABLE_ANGLE_COLUMN: written})
+
+
+def table_from_joint(table, joint: str):
+    """A run folder's ``table`` with its angle column named as while the run computes (the inverse
+    of :func:`table_for_joint`)."""
+    written = angle_column(joint)
+    if written == TABLE_ANGLE_COLUMN or written not in table.columns:
+        return table
+    return table.rename(columns={written: TABLE_ANGLE_COLUMN})
 
 
 def agonist_sets(task: Task) -> tuple[tuple[str, ...], tuple[str, ...]]:

@@ -92,3 +92,103 @@ def test_surface_pickles(surface):
     clone = pickle.loads(pickle.dumps(surface))
     pattern = np.array([0.3, 0.9, 0.2, 0.1, 0, 0, 0])
     assert clone.muscle_torque(50.0, pattern) == pytest.approx(surface.muscle_torque(50.0, pattern))
+
+
+# ------------------------------------------------------------------ per-pattern torques (issue 22)
+
+
+def test_pattern_torques_equal_muscle_torque_bit_for_bit(surface):
+    # the resting-angle search relies on it: its brackets and roots, and so the GA's results,
+    # are what muscle_torque gives to the last bit
+    rng = np.random.default_rng(11)
+    lo, hi = surface.angle_range_deg
+    _, activations = _patterns(seed=5, n=60)
+    grid = np.linspace(lo, hi, 132)
+    curves = surface.pattern_torques(activations, grid_deg=grid)
+    # any angles: the range's ends, the table's own angles, and random ones
+    angles = np.concatenate([[lo, hi], surface.angles_deg[rng.integers(0, surface.angles_deg.size, 18)],
+                             rng.uniform(lo, hi, 40)])
+    rows = np.arange(60)
+    np.testing.assert_array_equal(curves.muscle_torque(angles, rows), surface.muscle_torque(angles, activations))
+    shuffled = rng.permutation(60)
+    np.testing.assert_array_equal(curves.muscle_torque(angles, shuffled),
+                                  surface.muscle_torque(angles, activations[shuffled]))
+    # the grid's angles, every pattern at several of them (steps x patterns)
+    index = rng.integers(0, grid.size, (9, 25))
+    chosen = rng.choice(60, 25, replace=False)
+    want = surface.muscle_torque(grid[index], activations[chosen][None, :, :])
+    np.testing.assert_array_equal(curves.grid_torque(index, chosen), want)
+
+
+def test_pattern_torques_check_their_input(surface):
+    with pytest.raises(InputError, match="\\[0, 1\\]"):
+        surface.pattern_torques(np.full((3, 7), 1.5))
+    with pytest.raises(InputError, match="7 muscles"):
+        surface.pattern_torques(np.zeros((3, 5)))
+    with pytest.raises(InputError, match="range"):
+        surface.pattern_torques(np.zeros((3, 7)), grid_deg=[0.0, 170.0])
+    with pytest.raises(InputError, match="grid_deg"):
+        surface.pattern_torques(np.zeros((3, 7))).grid_torque(np.zeros((1, 3), int), np.arange(3))
+    # without the activation table every call solves the equilibrium: no per-pattern torques
+    assert TorqueSurface(surface.model, activation_step=None).pattern_torques(np.zeros((2, 7))) is None
+
+
+def test_grid_bounds_hold_the_torque_at_every_angle_of_their_block(surface):
+    # the resting-angle search skips the grid angles these bounds prove to keep the motion going
+    rng = np.random.default_rng(12)
+    lo, hi = surface.angle_range_deg
+    grid = np.linspace(lo, hi, 132)
+    _, activations = _patterns(seed=8, n=80)
+    curves = surface.pattern_torques(activations, grid_deg=grid)
+    rows = np.arange(80)
+    low, high, slack = curves.grid_bounds(rows)
+    torque = curves.grid_torque(np.broadcast_to(np.arange(grid.size)[:, None], (grid.size, 80)), rows)  # (grid, patterns)
+    block = np.arange(grid.size) // curves.block
+    assert low.shape == (80, block.max() + 1)
+    assert np.all(torque >= low[:, block].T - slack[:, block].T) and np.all(torque <= high[:, block].T + slack[:, block].T)
+    # and they are bounds worth having: within a few N·m of the torque's range in most blocks
+    width = (high - low)[:, block].T
+    assert np.median(width) < 0.5 * np.median(np.abs(torque)) and np.all(slack < 1e-5)
+    # a shuffled subset gets its own rows' bounds
+    chosen = rng.choice(80, 20, replace=False)
+    np.testing.assert_array_equal(curves.grid_bounds(chosen)[0], low[chosen])
+
+
+def _model_variants():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "model" / "variants.py"
+    spec = importlib.util.spec_from_file_location("synergysim_test_model_variants_fast", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.parametrize("variant", ["millard", "degroote", "lumped_hamstrings_gastroc"])
+def test_pattern_torques_and_resting_angles_on_other_muscle_classes(variant, knee_model, tmp_path):
+    # OpenSim-tabled muscle classes and a lumped muscle (a mean of channels): the per-pattern path
+    # is still muscle_torque's, and the resting-angle search through it the generic one's
+    from synergysim.evolve import StaticRestingAngle
+    from synergysim.model import load_model
+    from synergysim.protocol import knee_torque_function
+
+    osim = _model_variants().build_variant(variant, knee_model.export(tmp_path / "knee.osim"), tmp_path)
+    surface = TorqueSurface(load_model(osim))
+    rng = np.random.default_rng(21)
+    lo, hi = surface.angle_range_deg
+    A = rng.random((120, 7)) * (rng.random((120, 7)) < 0.8)
+    angles = rng.uniform(lo, hi, 120)
+    curves = surface.pattern_torques(A)
+    np.testing.assert_array_equal(curves.muscle_torque(angles, np.arange(120)), surface.muscle_torque(angles, A))
+
+    knee = knee_torque_function(surface.model, surface)
+
+    class Generic:  # the same knee without per-pattern torques
+        angle_range_deg, channels, torque_angle_sign = knee.angle_range_deg, knee.channels, knee.torque_angle_sign
+        muscle_torque, gravity_moment = knee.muscle_torque, knee.gravity_moment
+
+    start, counter = rng.uniform(lo, hi, 120), rng.uniform(-60.0, 120.0, 120)
+    np.testing.assert_array_equal(
+        StaticRestingAngle(knee).resting_angles(A, start_angle_deg=start, counter_torque_nm=counter),
+        StaticRestingAngle(Generic()).resting_angles(A, start_angle_deg=start, counter_torque_nm=counter))

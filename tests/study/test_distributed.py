@@ -12,12 +12,14 @@ from __future__ import annotations
 import sys
 from concurrent.futures import ThreadPoolExecutor
 
+import numpy as np
 import pandas as pd
 
 from synergysim import run_study
 from synergysim.study import executors, stages
 from synergysim.study.store import UnitCache
 from synergysim.report import read_tables
+from synergysim.report.figure_data import read_npz
 
 #: Dask settings of the test cluster: patient connections (a spawned worker importing distributed
 #: can take 10+ s on a busy machine), no statistical profiler (CPU the units need).
@@ -96,12 +98,19 @@ def test_local_workers_cache_and_write_their_units_and_give_the_serial_folder(sm
     for kind, count in (("recording", 4), ("trial", 12)):
         assert UnitCache(out / "cache").keys(kind) == UnitCache(serial_out / "cache").keys(kind)
         assert len(UnitCache(out / "cache").keys(kind)) == count
-    # the unit outputs the workers wrote are the serial run's, byte for byte
+    # the unit outputs the workers wrote are the serial run's: the OpenSim files byte for byte, the
+    # localisation figures' data array for array (an .npz holds its write time)
     for folder in ("opensim", "figures/localisation"):
         names = sorted(p.name for p in (serial_out / folder).iterdir())
         assert names and names == sorted(p.name for p in (out / folder).iterdir())
         for name in names:
-            assert (out / folder / name).read_bytes() == (serial_out / folder / name).read_bytes(), name
+            if folder == "opensim":
+                assert (out / folder / name).read_bytes() == (serial_out / folder / name).read_bytes(), name
+                continue
+            ours, theirs = read_npz(out / folder / name), read_npz(serial_out / folder / name)
+            assert sorted(ours) == sorted(theirs), name
+            for key in ours:
+                np.testing.assert_array_equal(ours[key], theirs[key], err_msg=f"{name} {key}")
     serial, distributed = read_tables(serial_out), read_tables(out)
     assert sorted(serial) == sorted(distributed)
     for name in serial:

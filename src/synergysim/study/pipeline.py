@@ -18,6 +18,7 @@ from pathlib import Path
 import pandas as pd
 
 from synergysim.errors import InputError
+from synergysim.report.figure_data import figure_data_npz, localisation_file_name
 from synergysim.study import stages
 from synergysim.study.calibration import calibration_mode, tables as calibration_tables
 from synergysim.study.config import section_hash
@@ -53,7 +54,7 @@ def run_pipeline(root, relative, hashes, config, *, executor, cache, progress, c
         progress.warn(f"{where}: {reason}")
     # 1. recording units: read, localise trials
     recording_config = stages.recording_config(config)
-    recording_section = section_hash(recording_config, "reading", "trials", "activations", "report")
+    recording_section = section_hash(recording_config, *recording_config)  # every section the unit reads
     units = []
     for rel, file in relative.items():
         key = text_sha256("recording", stages.UNIT_VERSION, rel, hashes[rel], recording_section)
@@ -207,7 +208,7 @@ def run_pipeline(root, relative, hashes, config, *, executor, cache, progress, c
         "spectrum": activations.get("spectrum"),
         "cutoff": activations.get("cutoff"),
         "quality": activations.get("quality"),
-        "localisation_png": {rel: v.get("localisation_png") for rel, v in good.items()},
+        "localisation_data": {rel: v.get("localisation_data") for rel, v in good.items()},
         "study": str(root),
         "notes": notes,
         "activation_notes": activations["notes"],
@@ -258,8 +259,8 @@ def _calibrated_models(calibration, model_options: dict, folder: Path) -> dict[s
 class _RecordingKeeper:
     """What the run holds of a recording unit: its activity share without the feature curves
     (read back from the cache once the cut-off is known) and, with an output folder ``out``, its
-    localisation figure written to ``OUT/figures/localisation/`` (its path held, not its bytes).
-    Runs where the unit ran (:class:`synergysim.study.executors.UnitSink`)."""
+    localisation figure's data written to ``OUT/figures/localisation/`` (its path held, not its
+    arrays). Runs where the unit ran (:class:`synergysim.study.executors.UnitSink`)."""
 
     out: Path | None
 
@@ -269,13 +270,14 @@ class _RecordingKeeper:
             part = dict(part)
             if "activity" in part:
                 part["activity"] = stages.light_activity(part["activity"])
-            if self.out is not None and part.get("localisation_png"):
-                part["localisation_png"] = _written(self.out / "figures" / "localisation" / localisation_png_name(part["id"]),
-                                                    part["localisation_png"])
+            if self.out is not None and part.get("localisation_data"):
+                part["localisation_data"] = atomic_write_bytes(
+                    self.out / "figures" / "localisation" / localisation_file_name(part["id"]),
+                    figure_data_npz(part["localisation_data"]))
             parts.append(part)
         value = {**value, "recordings": parts} if parts else value
-        if len(parts) == 1 and "localisation_png" in value:
-            value["localisation_png"] = parts[0].get("localisation_png")
+        if len(parts) == 1 and "localisation_data" in value:
+            value["localisation_data"] = parts[0].get("localisation_data")
         return value
 
 
@@ -288,11 +290,6 @@ def _written(path: Path, data: bytes) -> Path:
     except OSError:  # absent or unreadable: written below (a write that fails says why)
         pass
     return atomic_write_bytes(path, data)
-
-
-def localisation_png_name(recording: str) -> str:
-    """The file name of a recording's localisation figure (``OUT/figures/localisation/<name>``)."""
-    return recording.replace("/", "__") + ".png"
 
 
 @dataclass(frozen=True)
