@@ -78,3 +78,24 @@ def test_file_hash(tmp_path):
     path = tmp_path / "f.csv"
     path.write_bytes(b"x" * 3_000_000)
     assert store.file_sha256(path) == hashlib.sha256(b"x" * 3_000_000).hexdigest()
+
+
+def test_outputs_are_fsynced_and_cache_entries_are_checked_instead(tmp_path, monkeypatch):
+    """A table reaches the disk before it replaces the old one (fsync); a cache entry does not need
+    to: one a power loss left empty or torn (what skipping the fsync risks) is rejected when read
+    and its unit computed again."""
+    synced = []
+    real_fsync = os.fsync
+    monkeypatch.setattr(os, "fsync", lambda fd: (synced.append(fd), real_fsync(fd)))
+    store.write_table(tmp_path, "torques", pd.DataFrame({"torque_nm": [1.0, 2.0]}))
+    assert len(synced) == 2  # the Parquet file and its CSV copy
+    cache = store.UnitCache(tmp_path / "cache", unit_version="6")
+    cache.put("trial", "k1", {"rows": [{"torque_nm": 1.5, "muscle": "RF", "trial": 1}]}, unit="p1.csv#1")
+    assert len(synced) == 2  # the entry: no fsync
+    entry = tmp_path / "cache" / "trial" / "k1.npz"
+    whole = entry.read_bytes()
+    assert cache.get("trial", "k1", unit="p1.csv#1") == {"rows": [{"torque_nm": 1.5, "muscle": "RF", "trial": 1}]}
+    for torn in (b"", whole[: len(whole) // 2], whole[:-1]):  # what a lost page cache can leave
+        entry.write_bytes(torn)
+        assert cache.get("trial", "k1", unit="p1.csv#1") is store.UnitCache.MISSING
+    assert len(cache.rejected) == 3

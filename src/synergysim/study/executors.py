@@ -197,12 +197,12 @@ class DaskExecutor:
 
 
 def import_unit_modules() -> None:
-    """Import the modules the units run (readers, EMG, figures, the model and OpenSim, the
-    searches): a worker's first units would otherwise pay about 3 s of imports."""
+    """Import the modules the units run (readers, EMG, the figures' data, the model and OpenSim,
+    the searches): a worker's first units would otherwise pay about 2 s of imports."""
     import importlib
 
     for name in ("synergysim.study.stages", "synergysim.io", "synergysim.emg.trials", "synergysim.emg.activations",
-                 "synergysim.report.figures", "synergysim.protocol", "synergysim.evolve", "sklearn.cluster"):
+                 "synergysim.report.figure_data", "synergysim.protocol", "synergysim.evolve", "sklearn.cluster"):
         importlib.import_module(name)
 
 
