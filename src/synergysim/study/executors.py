@@ -119,8 +119,11 @@ class DaskExecutor:
         else:
             import dask
 
-            # the workers' statistical profiler costs about 20 % of a unit's time (the GA is pure Python)
-            with dask.config.set({"distributed.worker.profile.enabled": False}):
+            # the workers' statistical profiler costs about 20 % of a unit's time (the GA is pure Python);
+            # the workers are forked from a server that has imported the units' modules (start_forkserver)
+            with dask.config.set({"distributed.worker.profile.enabled": False,
+                                  "distributed.worker.multiprocessing-method": "forkserver"}):
+                start_forkserver()
                 # silence_logs: distributed's own warnings (a nanny killing a worker at shutdown) stay
                 # off stderr; a lost worker is still a failure row (KilledWorker, below)
                 self._cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
@@ -196,14 +199,31 @@ class DaskExecutor:
             self._closing.join()
 
 
+#: The modules the units run (readers, EMG, the figures' data, the model and OpenSim, the searches).
+UNIT_MODULES = ("synergysim.study.stages", "synergysim.io", "synergysim.emg.trials", "synergysim.emg.activations",
+                "synergysim.report.figure_data", "synergysim.protocol", "synergysim.evolve", "sklearn.cluster")
+
+
 def import_unit_modules() -> None:
-    """Import the modules the units run (readers, EMG, the figures' data, the model and OpenSim,
-    the searches): a worker's first units would otherwise pay about 2 s of imports."""
+    """Import :data:`UNIT_MODULES`: a worker's first units would otherwise pay about 2 s of imports."""
     import importlib
 
-    for name in ("synergysim.study.stages", "synergysim.io", "synergysim.emg.trials", "synergysim.emg.activations",
-                 "synergysim.report.figure_data", "synergysim.protocol", "synergysim.evolve", "sklearn.cluster"):
+    for name in UNIT_MODULES:
         importlib.import_module(name)
+
+
+def start_forkserver() -> None:
+    """Start this process's multiprocessing forkserver (if not yet running) with Dask's and the
+    units' modules preloaded, so that a local cluster's workers, forked from it, start with them
+    imported (about 2 s of CPU each otherwise). The server imports them in its own process, while
+    this one goes on; the first worker's fork waits for them. Call within the Dask configuration
+    ``distributed.worker.multiprocessing-method = "forkserver"``."""
+    import multiprocessing.forkserver
+
+    from distributed.utils import get_mp_context
+
+    get_mp_context().set_forkserver_preload(["distributed", "numpy", "pandas", *UNIT_MODULES])
+    multiprocessing.forkserver.ensure_running()
 
 
 def writes_where_computed(executor, cache) -> bool:
