@@ -102,22 +102,41 @@ class DaskExecutor:
 
     def __init__(self, *, workers=None, scheduler=None):
         logging.getLogger("distributed").setLevel(logging.WARNING)
-        from distributed import Client, LocalCluster
+        from distributed import Client
 
         self._cluster = None
+        self._client = None
+        self._starting = None  # the thread that starts a local cluster (this process hashes the inputs meanwhile)
+        self._start_error = None
         self._closing = None  # the thread that disconnects (close)
         self._prepared = []  # the futures of prepare (kept until the run ends, so they run)
+        self._warm_up = []  # each worker imports what the units need (when not forked with them)
         # a local cluster's workers see this process's folders: each caches and writes its units'
         # results; a running scheduler's may not, so the results come back to be written here
         self.writes_where_computed = scheduler is None
         if scheduler is not None:
             try:
-                self.client = Client(scheduler)  # the connect timeout of the Dask config (30 s by default)
+                self._client = Client(scheduler)  # the connect timeout of the Dask config (30 s by default)
             except (OSError, TimeoutError, ValueError) as error:
                 raise InputError("scheduler", f"cannot connect to the Dask scheduler at {scheduler}: {error}") from None
             self.description = {"mode": "dask-scheduler", "scheduler": str(scheduler), "workers": None}
+            self._warm_up_workers()
         else:
+            self.description = {"mode": "dask-local-cluster", "workers": int(workers)}
+            # the cluster starts (its forkserver importing the units' modules, its workers forked)
+            # in a thread of its own, while this process goes on (hashing the inputs); the first
+            # use of the client waits for it
+            self._starting = threading.Thread(target=self._start_local, args=(int(workers),),
+                                              name="synergysim-dask-start", daemon=True)
+            self._starting.start()
+            # and this process imports what its own stages will need (the activations, the model, the
+            # analyses) meanwhile, rather than between the parallel stages, beside the workers' model build
+            threading.Thread(target=import_unit_modules, name="synergysim-imports", daemon=True).start()
+
+    def _start_local(self, workers: int):
+        try:
             import dask
+            from distributed import Client, LocalCluster
 
             # the workers' statistical profiler costs about 20 % of a unit's time (the GA is pure Python);
             # the workers are forked from a server that has imported the units' modules (start_forkserver)
@@ -126,11 +145,24 @@ class DaskExecutor:
                 start_forkserver()
                 # silence_logs: distributed's own warnings (a nanny killing a worker at shutdown) stay
                 # off stderr; a lost worker is still a failure row (KilledWorker, below)
-                self._cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
+                self._cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                              host="127.0.0.1", dashboard_address=None, silence_logs=logging.ERROR)
-            self.client = Client(self._cluster)
-            self.description = {"mode": "dask-local-cluster", "workers": int(workers)}
-        self._warm_up = []  # each worker imports what the units need now, while this process hashes the inputs
+            self._client = Client(self._cluster)
+        except BaseException as error:  # raised where the client is first used
+            self._start_error = error
+
+    @property
+    def client(self):
+        """The Dask client (waiting for a local cluster to have started)."""
+        if self._starting is not None:
+            self._starting.join()
+            if self._start_error is not None:
+                raise self._start_error
+        return self._client
+
+    def _warm_up_workers(self):
+        """Have each worker of a running scheduler import what the units need now, while this
+        process hashes the inputs (a local cluster's are forked with them imported)."""
         try:
             for address in self.client.scheduler_info()["workers"]:
                 self._warm_up.append(self.client.submit(import_unit_modules, workers=[address], pure=False))
@@ -177,7 +209,7 @@ class DaskExecutor:
             if wait:
                 self.join()
             return
-        if self.description.get("workers") is None:
+        if self.description.get("workers") is None and self._client is not None:
             try:  # the workers that were there at the end of the run
                 self.description["workers"] = len(self.client.nthreads())
             except (OSError, TimeoutError):  # a scheduler gone: the count stays unknown
@@ -189,7 +221,10 @@ class DaskExecutor:
             self.join()
 
     def _shut_down(self):
-        self.client.close()
+        if self._starting is not None:
+            self._starting.join()
+        if self._client is not None:
+            self._client.close()
         if self._cluster is not None:
             self._cluster.close()
 
