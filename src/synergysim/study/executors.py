@@ -102,8 +102,6 @@ class DaskExecutor:
 
     def __init__(self, *, workers=None, scheduler=None):
         logging.getLogger("distributed").setLevel(logging.WARNING)
-        from distributed import Client
-
         self._cluster = None
         self._client = None
         self._starting = None  # the thread that starts a local cluster (this process hashes the inputs meanwhile)
@@ -115,6 +113,8 @@ class DaskExecutor:
         # results; a running scheduler's may not, so the results come back to be written here
         self.writes_where_computed = scheduler is None
         if scheduler is not None:
+            from distributed import Client
+
             try:
                 self._client = Client(scheduler)  # the connect timeout of the Dask config (30 s by default)
             except (OSError, TimeoutError, ValueError) as error:
@@ -123,6 +123,7 @@ class DaskExecutor:
             self._warm_up_workers()
         else:
             self.description = {"mode": "dask-local-cluster", "workers": int(workers)}
+            start_forkserver()  # first: it imports the units' modules in its own process meanwhile
             # the cluster starts (its forkserver importing the units' modules, its workers forked)
             # in a thread of its own, while this process goes on (hashing the inputs); the first
             # use of the client waits for it
@@ -142,7 +143,6 @@ class DaskExecutor:
             # the workers are forked from a server that has imported the units' modules (start_forkserver)
             with dask.config.set({"distributed.worker.profile.enabled": False,
                                   "distributed.worker.multiprocessing-method": "forkserver"}):
-                start_forkserver()
                 # silence_logs: distributed's own warnings (a nanny killing a worker at shutdown) stay
                 # off stderr; a lost worker is still a failure row (KilledWorker, below)
                 self._cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
@@ -251,13 +251,13 @@ def start_forkserver() -> None:
     """Start this process's multiprocessing forkserver (if not yet running) with Dask's and the
     units' modules preloaded, so that a local cluster's workers, forked from it, start with them
     imported (about 2 s of CPU each otherwise). The server imports them in its own process, while
-    this one goes on; the first worker's fork waits for them. Call within the Dask configuration
+    this one goes on (here, Dask is not imported yet); the first worker's fork waits for them.
+    The cluster's nannies use it with the Dask configuration
     ``distributed.worker.multiprocessing-method = "forkserver"``."""
+    import multiprocessing
     import multiprocessing.forkserver
 
-    from distributed.utils import get_mp_context
-
-    get_mp_context().set_forkserver_preload(["distributed", "numpy", "pandas", *UNIT_MODULES])
+    multiprocessing.get_context("forkserver").set_forkserver_preload(["distributed", "numpy", "pandas", *UNIT_MODULES])
     multiprocessing.forkserver.ensure_running()
 
 
