@@ -9,7 +9,7 @@ import pandas as pd
 import pytest
 
 from synergysim.calibration import CalibrationTrials, active_torques, calibrate, cross_validate
-from synergysim.calibration.fit import calibrated_model
+from synergysim.model.calibrated import scaled_knee_model
 from synergysim.calibration.parameters import group_channels, muscle_groups
 from synergysim.errors import InputError
 
@@ -29,7 +29,7 @@ def ankle():
 def ankle_trials(ankle, tmp_path_factory):
     """4 ankle angles x 5 trials; the torque (plantarflexion positive) is OpenSim's on the hidden
     leg at the trials' activations minus at rest, plus 1 N·m of noise; the EMG is the activation."""
-    hidden = calibrated_model(ankle, {m: HIDDEN for m in ("med_gas_r", "lat_gas_r")},
+    hidden = scaled_knee_model(ankle, {m: HIDDEN for m in ("med_gas_r", "lat_gas_r")},
                               tmp_path_factory.mktemp("ankle") / "hidden.osim")
     assert (hidden.joint, hidden.channels) == ("ankle", CHANNELS)
     rng = np.random.default_rng(3)

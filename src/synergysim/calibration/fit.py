@@ -763,9 +763,11 @@ def opensim_torques(model, calibration: Calibration, data: CalibrationTrials, *,
     """Build the calibrated leg in OpenSim, recompute each trial's torque there (static
     equilibrium, trial activations minus rest) and make it the calibration's prediction and fit.
     Returns OpenSim's torques (N·m)."""
+    from synergysim.model.calibrated import scaled_knee_model
+
     with tempfile.TemporaryDirectory(prefix="synergysim-calibration-") as folder:
         path = Path(osim_path) if osim_path is not None else Path(folder) / f"{_safe(data.subject)}.osim"
-        calibrated = calibrated_model(model, calibration.muscle_scales, path)
+        calibrated = scaled_knee_model(model, calibration.muscle_scales, path)
         torques = active_torques(calibrated, data.angle_deg, calibration.activations(data.emg))
     fast = calibration.predictions["fast_nm"].to_numpy()
     calibration.predictions["predicted_nm"] = torques
@@ -775,14 +777,6 @@ def opensim_torques(model, calibration: Calibration, data: CalibrationTrials, *,
         calibration.model = calibrated
         calibration.osim_path = path
     return torques
-
-
-def calibrated_model(model, muscle_scales: dict, path):
-    """The calibrated ``.osim`` of ``model`` (:func:`synergysim.model.scaled_knee_model`) loaded
-    back on ``model``'s task (its joint, direction and channels, the held hip and ankle angles)."""
-    from synergysim.model.calibrated import scaled_knee_model
-
-    return scaled_knee_model(model, muscle_scales, path)
 
 
 def active_torques(model, angles_deg, activations) -> np.ndarray:
@@ -809,5 +803,5 @@ def _safe(text: str) -> str:
 __all__ = ["CI_LEVEL", "CONFOUNDED_R", "Calibration", "CalibrationTrials", "EXCLUDING_FLAGS", "GROUP_LOAD_FRACTION",
            "IDENTIFIED_HALF_WIDTH", "MIN_ANGLES_FOR_LENGTHS", "MIN_TRIALS", "PARAMETER_CHOICES", "PARAMETER_SETS",
            "ParameterChoice", "REFUSING_FLAGS", "TORQUE_UNIT_FRACTION", "TRIALS_PER_PARAMETER", "active_torques",
-           "calibrate", "calibrated_model", "calibration_trials", "choose_parameters", "fit_metrics",
+           "calibrate", "calibration_trials", "choose_parameters", "fit_metrics",
            "generic_prediction", "group_loads", "opensim_torques", "parameter_entry", "parameter_intervals"]

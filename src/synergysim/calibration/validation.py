@@ -23,7 +23,7 @@ import pandas as pd
 
 from synergysim.calibration.evaluator import LegEvaluator
 from synergysim.calibration.fit import (
-    CalibrationTrials, active_torques, calibrate, calibrated_model, choose_parameters, fit_metrics, generic_prediction,
+    CalibrationTrials, active_torques, calibrate, choose_parameters, fit_metrics, generic_prediction,
 )
 from synergysim.errors import InputError, check_option
 
@@ -71,6 +71,8 @@ def cross_validate(model, data: CalibrationTrials, scheme: str, *, evaluator: Le
         ``{"r2", "rmse_nm", "rmse_pct", "bias_nm", "n", "generic": {same}, "scheme", "folds"}``
         (RMSE in % of the subject's peak measured torque).
     """
+    from synergysim.model.calibrated import scaled_knee_model
+
     masks = folds(data, scheme)
     if not masks:
         return pd.DataFrame(), {"scheme": scheme, "folds": 0}
@@ -92,7 +94,7 @@ def cross_validate(model, data: CalibrationTrials, scheme: str, *, evaluator: Le
             except InputError as error:
                 name = _fold_name(scheme, testing)
                 raise InputError(data.subject, f"cross-validation fold without {name}: {error.reason}") from None
-            leg = calibrated_model(model, fold.muscle_scales, Path(folder) / f"fold{k}.osim")
+            leg = scaled_knee_model(model, fold.muscle_scales, Path(folder) / f"fold{k}.osim")
             predicted[mask] = active_torques(leg, testing.angle_deg, fold.activations(testing.emg))
             for i in np.flatnonzero(mask):
                 held[i] = _fold_name(scheme, testing)
