@@ -3,7 +3,7 @@ without errors and with every image loaded."""
 
 from __future__ import annotations
 
-import os
+import random
 import re
 import shutil
 import sys
@@ -31,7 +31,7 @@ def run_with_a_failure(tmp_path_factory):
     write_study(study, subjects=1, angles=(0, 60), trials=3, seed=5)
     corrupt = study / "Supine" / "20deg" / "p1" / "p1_20deg.csv"
     corrupt.parent.mkdir(parents=True)
-    corrupt.write_bytes(os.urandom(1000))
+    corrupt.write_bytes(random.Random(0).randbytes(1000))  # fixed: a few random byte strings read as a text table
     result = run_study(study, CONFIG, out=root / "out", progress="none")
     assert result.exit_code == 3
     return root / "out", study
