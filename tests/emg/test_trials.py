@@ -154,16 +154,19 @@ def test_a_stray_burst_in_a_rest_does_not_stretch_a_trial(make_emg):
 # ------------------------------------------------------------------ the activity spectrogram is scipy's
 
 
-def _scipy_activity_spectrogram(emg, rate_hz, *, window_s=0.25, overlap=0.5, band_hz=(20.0, 450.0)):
+def _scipy_activity_spectrogram(emg, rate_hz, *, window_s=0.25, overlap=0.5, band_hz=(20.0, 450.0), nfft="fast"):
     """scipy.signal.spectrogram of every channel summed over channels, then the band: the
-    localisation's spectrogram as it was computed before issue 22 (the reference)."""
+    localisation's spectrogram as it was computed before issue 22 (the reference), with scipy's
+    own zero padding to ``nfft`` (``"fast"``: scipy.fft.next_fast_len; ``"nperseg"``: none)."""
+    from scipy.fft import next_fast_len
     from scipy.signal import spectrogram
 
     emg = np.atleast_2d(np.asarray(emg, dtype=float))
     nperseg = max(8, int(round(window_s * rate_hz)))
     noverlap = min(nperseg - 1, int(round(overlap * nperseg)))
+    nfft = {"fast": next_fast_len(nperseg, real=True), "nperseg": None}.get(nfft, nfft)
     freqs, times, power = spectrogram(emg, fs=rate_hz, window="hann", nperseg=nperseg, noverlap=noverlap,
-                                      detrend="constant", axis=-1)
+                                      nfft=nfft, detrend="constant", axis=-1)
     power = power.sum(axis=0)
     if band_hz is not None:
         keep = (freqs >= band_hz[0]) & (freqs <= min(band_hz[1], rate_hz / 2))
@@ -172,7 +175,10 @@ def _scipy_activity_spectrogram(emg, rate_hz, *, window_s=0.25, overlap=0.5, ban
 
 
 @pytest.mark.parametrize("shape, rate_hz, options", [
-    ((7, 20000), 1976.284584980237, {}),  # the paper's rate: 494-sample segments (even)
+    ((7, 20000), 1976.284584980237, {}),  # the paper's rate: 494-sample segments (even), FFT of 500
+    ((7, 20000), 1976.284584980237, {"nfft": "nperseg"}),  # unpadded, as before issue 22
+    ((7, 20000), 1923.0769230769231, {}),  # 481 = 13 x 37 samples, padded to 486
+    ((3, 8000), 1901.1406844106464, {"nfft": 481}),  # 475 samples padded to an odd length
     ((3, 6001), 1000.0, {"window_s": 0.201}),  # odd segments (201): only bin 0 counted once
     ((1, 3001), 997.0, {}),  # one channel
     ((2, 4000), 2000.0, {"band_hz": None}),  # every bin, with 0 and Nyquist counted once
@@ -203,3 +209,29 @@ def test_localisation_is_unchanged_by_the_spectrogram_path(make_emg, monkeypatch
     np.testing.assert_array_equal(ours.curve, reference.curve)
     assert (ours.threshold, ours.snr_db, ours.notes) == (reference.threshold, reference.snr_db, reference.notes)
     assert ours.trials == reference.trials and len(ours.trials) == 6
+
+
+def test_segments_are_zero_padded_to_a_fast_fft_length(make_emg):
+    # at 1926.78 Hz a 0.25 s window is 482 = 2 x 241 samples; the FFT is 486 = 2 x 3^5 long, so the
+    # grid is rate / 486, the window (and so the time grid) unchanged, and the trials still the truth
+    rate = 1926.78
+    recording, truth = make_emg(rate_hz=rate, seed=6)
+    padded = locate_recording_activity(recording)
+    plain = locate_recording_activity(recording, nfft="nperseg")
+    assert (padded.nperseg, padded.nfft) == (482, 486) and (plain.nperseg, plain.nfft) == (482, 482)
+    np.testing.assert_allclose(np.diff(padded.frequencies_hz), rate / 486)
+    np.testing.assert_allclose(np.diff(plain.frequencies_hz), rate / 482)
+    np.testing.assert_array_equal(padded.times_s, plain.times_s)
+    for found in (padded, plain):
+        assert_matches_truth(found.trials, truth["trials"])
+    # the same power per second of signal: the activity curve summed over the band, per Hz, agrees
+    per_hz = [found.curve * (rate / found.nfft) for found in (padded, plain)]
+    np.testing.assert_allclose(np.median(per_hz[0] / per_hz[1]), 1.0, atol=0.02)
+
+
+@pytest.mark.parametrize("nfft", [400, "scipy", 486.0, True])
+def test_an_unusable_fft_length_is_an_input_error(make_emg, nfft):
+    recording, _ = make_emg(rate_hz=1926.78, seed=6, n_trials=1)
+    with pytest.raises(InputError) as error:
+        locate_activity(recording.emg, recording.rate_hz, nfft=nfft)
+    assert error.value.source == "nfft"

@@ -25,6 +25,10 @@ What this implementation adds, each a keyword with the default given:
 - Contractions separated by short pauses are found one by one: a pause of ``min_rest_s`` (0.3 s)
   below the threshold separates two bouts (the 0.25 s spectrogram window still resolves it), and
   ``min_trial_s`` rejects fragments.
+- The spectrogram's windowed segments are zero-padded to a length with a fast FFT
+  (``nfft="fast"``, :func:`segment_lengths`): the study's rates give awkward segment lengths
+  (482 = 2 x 241 samples at 1926.8 Hz) that pocketfft transforms about 9 times slower. The
+  window stays ``window_s``; ``nfft="nperseg"`` gives the unpadded spectrogram of before.
 - Trials can instead be given: :func:`trials_from_events`, :func:`trials_from_table`.
 
 **Recordings without rest** (a sustained hold, contractions back to back): the EMG then has no
@@ -82,7 +86,9 @@ class Localisation:
     and ``activity`` levels, ``snr_db``, ``events`` (bool mask over ``times_s``, after dropping
     short runs), ``trials`` and ``notes`` (what was rejected or merged, in words); ``method`` where
     the trials come from: ``emg`` (the paper's localisation), ``events`` or ``torque``/``force``
-    (a recording without rest, see the module docstring).
+    (a recording without rest, see the module docstring); ``nperseg`` the spectrogram's segment
+    (window) length and ``nfft`` the FFT length its segments are zero-padded to, in samples (the
+    frequency grid is ``rate_hz / nfft``; see :func:`activity_spectrogram`).
     """
 
     frequencies_hz: np.ndarray
@@ -98,6 +104,31 @@ class Localisation:
     n_trials_requested: int | str
     notes: list[str] = field(default_factory=list)
     method: str = "emg"
+    nperseg: int | None = None
+    nfft: int | None = None
+
+
+def segment_lengths(rate_hz: float, *, window_s: float = 0.25, nfft: int | str = "fast") -> tuple[int, int]:
+    """The activity spectrogram's segment length and FFT length, in samples: ``(nperseg, nfft)``.
+
+    ``nperseg = round(window_s * rate_hz)`` (at least 8). ``nfft``: ``"fast"`` (the default) the
+    smallest length from ``nperseg`` up whose real FFT is fast (``scipy.fft.next_fast_len(nperseg,
+    real=True)``, a product of small primes: 482 -> 486 at the paper's 1926.8 Hz, where 482 =
+    2 x 241 makes pocketfft fall back to Bluestein's algorithm, about 9 times slower);
+    ``"nperseg"`` no zero padding (scipy's default, the localisation before issue 22); or a whole
+    number of at least ``nperseg``. InputError naming ``nfft`` otherwise.
+    """
+    from scipy import fft as sp_fft
+
+    nperseg = max(8, int(round(window_s * rate_hz)))
+    if isinstance(nfft, str) and nfft in ("fast", "nperseg"):
+        return nperseg, (sp_fft.next_fast_len(nperseg, real=True) if nfft == "fast" else nperseg)
+    if isinstance(nfft, (bool, np.bool_)) or not isinstance(nfft, (int, np.integer)):
+        raise InputError("nfft", f"expected 'fast', 'nperseg' or a whole number of samples, got {nfft!r}")
+    if nfft < nperseg:
+        raise InputError("nfft", f"an FFT of {nfft} samples is shorter than the {window_s} s window "
+                         f"({nperseg} samples at {rate_hz:g} Hz)")
+    return nperseg, int(nfft)
 
 
 def activity_spectrogram(
@@ -107,6 +138,7 @@ def activity_spectrogram(
     window_s: float = 0.25,
     overlap: float = 0.5,
     band_hz: tuple[float, float] | None = (20.0, 450.0),
+    nfft: int | str = "fast",
 ):
     """Spectrogram of each channel (scipy.signal.spectrogram's), summed over channels.
 
@@ -123,6 +155,10 @@ def activity_spectrogram(
     band_hz : (low, high) or None, default=(20, 450)
         Frequencies kept, Hz: the recording bandwidth of the paper's Delsys Trigno sensors
         (Sec. 3.1.2); the upper edge is clipped at Nyquist. None keeps every frequency.
+    nfft : "fast", "nperseg" or int, default="fast"
+        FFT length each windowed segment is zero-padded to (:func:`segment_lengths`): by default
+        the next length with a fast real FFT; the window stays ``window_s``, only the frequency
+        grid (``rate_hz / nfft``) is finer. ``"nperseg"``: no padding, as before issue 22.
 
     Returns
     -------
@@ -131,42 +167,43 @@ def activity_spectrogram(
     Notes
     -----
     The power is ``scipy.signal.spectrogram(emg, fs=rate_hz, window="hann", nperseg,
-    noverlap, detrend="constant")`` (PSD scaling, one-sided) summed over the channels, bit
+    noverlap, nfft, detrend="constant")`` (PSD scaling, one-sided) summed over the channels, bit
     for bit (``tests/emg/test_trials.py``), computed with scipy's own steps (segments, mean
-    removed, Hann window, ``scipy.fft.rfft``), one channel at a time, and squared, scaled and
-    summed only in the kept band, without scipy's complex copies of every frequency
-    (``benchmarks/bench_fitness.py`` measures the localisation before and after).
+    removed, Hann window, ``scipy.fft.rfft`` zero-padded to ``nfft``), one channel at a time, and
+    squared, scaled and summed only in the kept band, without scipy's complex copies of every
+    frequency (``benchmarks/bench_localisation.py`` measures the padding, ``bench_fitness.py``
+    the rest).
     """
     from scipy import fft as sp_fft
     from scipy.signal import get_window
 
     emg = np.atleast_2d(np.asarray(emg, dtype=float))
-    nperseg = max(8, int(round(window_s * rate_hz)))
+    nperseg, nfft = segment_lengths(rate_hz, window_s=window_s, nfft=nfft)
     if nperseg > emg.shape[1]:
         raise InputError("window_s", f"a {window_s} s window is longer than the recording")
     noverlap = min(nperseg - 1, int(round(overlap * nperseg)))
     step = nperseg - noverlap
     win = get_window("hann", nperseg)
     scale = 1.0 / (rate_hz * (win * win).sum())
-    freqs = sp_fft.rfftfreq(nperseg, 1 / rate_hz)
+    freqs = sp_fft.rfftfreq(nfft, 1 / rate_hz)
     keep = np.ones(freqs.size, bool)
     if band_hz is not None:
         low, high = band_hz
         keep = (freqs >= low) & (freqs <= min(high, rate_hz / 2))
     bins = np.flatnonzero(keep)
     kept = slice(bins[0], bins[-1] + 1) if bins.size else slice(0, 0)  # a band is one run of bins
-    # one-sided density: every bin but 0 (and Nyquist for an even segment) counted twice
-    doubled = (bins > 0) & ((bins < nperseg // 2) if nperseg % 2 == 0 else True)
+    # one-sided density: every bin but 0 (and Nyquist for an even FFT length) counted twice
+    doubled = (bins > 0) & ((bins < nfft // 2) if nfft % 2 == 0 else True)
     doubled = slice(None) if doubled.all() else doubled  # the EMG band: every kept bin
     times = np.arange(nperseg / 2, emg.shape[-1] - nperseg / 2 + 1, step) / float(rate_hz)
     total = None
     detrended = np.empty(((emg.shape[1] - nperseg) // step + 1, nperseg))  # one channel's segments
     for channel in emg:  # one channel at a time: its segments stay in the cache
-        # scipy.signal's steps: segments, their mean removed, the window, the real FFT
+        # scipy.signal's steps: segments, their mean removed, the window, the real FFT (zero-padded)
         segments = np.lib.stride_tricks.sliding_window_view(channel, window_shape=nperseg)[::step]
         segments = np.subtract(segments, np.mean(segments, -1, keepdims=True), out=detrended)
         segments *= win
-        spectrum = sp_fft.rfft(segments, n=nperseg)[:, kept]  # (n_times, n_kept)
+        spectrum = sp_fft.rfft(segments, n=nfft)[:, kept]  # (n_times, n_kept)
         power = np.conjugate(spectrum) * spectrum
         power *= scale
         power[:, doubled] *= 2
@@ -192,6 +229,7 @@ def locate_activity(
     window_s: float = 0.25,
     overlap: float = 0.5,
     band_hz: tuple[float, float] | None = (20.0, 450.0),
+    nfft: int | str = "fast",
     noise_percentile: float = 10.0,
     activity_percentile: float = 99.0,
     threshold_fraction: float = 0.5,
@@ -215,8 +253,10 @@ def locate_activity(
     n_trials : int or "auto", default=6
         k of K-means (the paper's 6 contractions per recording), or "auto" to choose k by the
         silhouette score between 2 and ``max_trials``.
-    window_s, overlap, band_hz
-        Spectrogram settings, see :func:`activity_spectrogram`.
+    window_s, overlap, band_hz, nfft
+        Spectrogram settings, see :func:`activity_spectrogram` (``nfft="nperseg"``: no zero
+        padding, the localisation before issue 22; the result's ``nperseg`` and ``nfft`` say
+        what was used).
     noise_percentile, activity_percentile : float, default=10, 99
         Percentiles of the activity curve taken as the noise floor and the activity level.
     threshold_fraction : float, default=0.5
@@ -247,7 +287,9 @@ def locate_activity(
         raise InputError("n_trials", f"expected a positive whole number or 'auto', got {n_trials!r}")
     if not 0 < threshold_fraction < 1:
         raise InputError("threshold_fraction", f"must lie between 0 and 1, got {threshold_fraction}")
-    freqs, times, power = activity_spectrogram(emg, rate_hz, window_s=window_s, overlap=overlap, band_hz=band_hz)
+    nperseg, nfft = segment_lengths(rate_hz, window_s=window_s, nfft=nfft)
+    freqs, times, power = activity_spectrogram(emg, rate_hz, window_s=window_s, overlap=overlap, band_hz=band_hz,
+                                               nfft=nfft)
     curve = power.sum(axis=0)
     hop_s = float(times[1] - times[0]) if len(times) > 1 else window_s
     notes: list[str] = []
@@ -258,7 +300,7 @@ def locate_activity(
     log_noise, log_activity = np.log(max(noise, tiny)), np.log(max(activity, tiny))
     threshold = float(np.exp(log_noise + threshold_fraction * (log_activity - log_noise)))
     result = Localisation(freqs, times, power, curve, threshold, noise, activity, float(snr_db),
-                          np.zeros(len(times), bool), [], n_trials, notes)
+                          np.zeros(len(times), bool), [], n_trials, notes, nperseg=nperseg, nfft=nfft)
     if not np.isfinite(snr_db) or snr_db < min_snr_db:
         notes.append(f"no contraction: activity only {snr_db:.1f} dB above the noise floor (< {min_snr_db} dB)")
         return result
