@@ -11,7 +11,7 @@ import pytest
 
 from synergysim.emg.activations import activation_options, combine_activities, compute_activations, recording_activity
 from synergysim.emg.features import frequency_weighted_amplitude, frequency_weighted_curve
-from synergysim.emg.spectrum import average_spectrum, mean_of_spectrum_sums, spectrum_sum
+from synergysim.emg.spectrum import amplitude_spectrum, average_spectrum, mean_of_spectrum_sums, spectrum_sum
 from synergysim.errors import InputError
 
 from .conftest import make_recording
@@ -92,3 +92,36 @@ def test_unknown_option_is_named():
     with pytest.raises(InputError) as error:
         activation_options(cutof_hz=100.0)
     assert error.value.source == "cutof_hz"
+
+
+def test_each_trial_spectrum_computed_once_gives_the_same_bits():
+    # recording_activity takes one spectrum per trial (all channels) for the feature curves and the
+    # average spectrum; both equal, to the last bit, the sums over each channel's own 1-D spectrum
+    # (the code before issue 22), with a flat channel left out of the average as before
+    from synergysim.emg.filters import remove_dc
+
+    recording, _ = make_recording(seed=8, rate_hz=1926.7822736030828, n_trials=3, trial_s=3.0, rest_s=3.0)
+    recording.emg[4] = 0.0  # BF flat: in the feature table (NaN), not in the average spectrum
+    options = activation_options(n_trials=3)
+    part = recording_activity(recording, "r", options)
+    assert part.flags["BF"] == "flat" and len(part.trials) == 3
+    rate = recording.rate_hz
+    emg = remove_dc(np.vstack([recording.channel(m) for m in part.muscles]))
+    segments = []
+    for trial in part.trials:
+        first, last = int(round(trial.start_s * rate)), int(round(trial.end_s * rate))
+        segments += [emg[row, first:last] for row, m in enumerate(part.muscles) if part.flags[m] != "flat"]
+        np.testing.assert_array_equal(part.curves[trial.index],
+                                      frequency_weighted_curve(emg[:, first:last], rate, low_hz=20.0)[1])
+    grid, total, n = spectrum_sum(segments, rate)
+    assert n == part.spectrum[2] == 3 * 6
+    np.testing.assert_array_equal(part.spectrum[0], grid)
+    np.testing.assert_array_equal(part.spectrum[1], total)
+
+
+def test_a_spectrum_that_is_not_the_segments_is_an_error():
+    segment = np.random.default_rng(1).standard_normal((2, 1000))
+    freqs, amplitude = amplitude_spectrum(segment[:, :900], 1000.0)
+    with pytest.raises(InputError) as error:
+        frequency_weighted_curve(segment, 1000.0, spectrum=(freqs, amplitude))
+    assert error.value.source == "spectrum"

@@ -24,7 +24,8 @@ from synergysim.emg.features import frequency_weighted_amplitude, frequency_weig
 from synergysim.emg.filters import SENIAM_BAND_HZ, ENVELOPE_CUTOFF_HZ, band_edges, linear_envelope, remove_dc
 from synergysim.emg.normalise import clipping_summary, normalise_table
 from synergysim.emg.quality import recording_quality
-from synergysim.emg.spectrum import CutoffResult, cutoff_frequency, mean_of_spectrum_sums, spectrum_sum
+from synergysim.emg.spectrum import (CutoffResult, amplitude_spectrum, cutoff_frequency, mean_of_spectrum_sums,
+                                     spectra_sum)
 from synergysim.emg.trials import PAPER_N_TRIALS, Localisation, Trial, locate_recording_activity
 from synergysim.errors import InputError, check_option
 from synergysim.task import knee_task
@@ -355,20 +356,25 @@ def recording_activity(recording, rid: str, options: dict, *, trials=None) -> Re
     rate = recording.rate_hz
     if method == "paper":
         emg = remove_dc(np.vstack([recording.channel(m) for m in used]))
-        segments = []
+        spectra = []  # each trial's spectra of its usable channels, for the study's average spectrum
+        usable = np.array([flag_of[muscle] != "flat" for muscle in used])
         for trial in rec_trials:
             first, last = _trial_samples(trial, rate, recording.n_samples)
             part = emg[:, first:last]
-            for row, muscle in enumerate(used):
-                if flag_of[muscle] != "flat" and last - first >= MIN_TRIAL_SAMPLES:
-                    segments.append(part[row])
             if options["cutoff_hz"] is not None:
                 values = frequency_weighted_amplitude(part, rate, cutoff_hz=options["cutoff_hz"], low_hz=low_hz)
                 activity.features.update({(trial.index, m): float(v) for m, v in zip(used, values)})
             else:
-                activity.curves[trial.index] = frequency_weighted_curve(part, rate, low_hz=low_hz)[1]
+                # one spectrum per channel and trial, for its feature curve and the average spectrum
+                # alike (a row of the trial's spectra is the channel's own spectrum, bit for bit:
+                # tests/emg/test_streamed_activations.py)
+                freqs, amplitude = amplitude_spectrum(part, rate)
+                activity.curves[trial.index] = frequency_weighted_curve(part, rate, low_hz=low_hz,
+                                                                        spectrum=(freqs, amplitude))[1]
+                if last - first >= MIN_TRIAL_SAMPLES:
+                    spectra.append((freqs, amplitude[usable]))
         if options["cutoff_hz"] is None:
-            activity.spectrum = spectrum_sum(segments, rate)
+            activity.spectrum = spectra_sum(spectra, rate)
     else:
         low, high, note = band_edges(rate, *options["band_hz"])
         if note:

@@ -46,7 +46,7 @@ def frequency_weighted_amplitude(segment: np.ndarray, rate_hz: float, *, cutoff_
 
 
 def frequency_weighted_curve(segment: np.ndarray, rate_hz: float, *, low_hz: float = 20.0,
-                             resolution_hz: float = 1.0):
+                             resolution_hz: float = 1.0, spectrum=None):
     """:func:`frequency_weighted_amplitude` at every cut-off of the grid 0, 1, 2 ... Hz up to the
     Nyquist frequency (the grid the study's cut-off is chosen on, :func:`~synergysim.emg.spectrum.spectrum_sum`).
 
@@ -54,9 +54,18 @@ def frequency_weighted_curve(segment: np.ndarray, rate_hz: float, *, low_hz: flo
     cut-off is known, without the signal. Returns ``(cutoffs_hz, F)`` with F of shape
     (n_channels, n_cutoffs) (or (n_cutoffs,) for one segment); F is 0 below ``low_hz``. A running
     sum, so it equals the direct sum up to rounding (``tests/emg/test_streamed_activations.py``).
+
+    ``spectrum``: the segment's ``amplitude_spectrum(segment, rate_hz)`` when the caller has it
+    (it is then not computed again); InputError if its shape does not fit the segment's.
     """
     segment = np.asarray(segment, dtype=float)
-    freqs, amplitude = amplitude_spectrum(segment, rate_hz)
+    if spectrum is None:
+        freqs, amplitude = amplitude_spectrum(segment, rate_hz)
+    else:
+        freqs, amplitude = spectrum
+        if np.shape(amplitude) != segment.shape[:-1] + (segment.shape[-1] // 2 + 1,) or np.shape(freqs) != np.shape(amplitude)[-1:]:
+            raise InputError("spectrum", f"a spectrum of shape {np.shape(amplitude)} is not that of a segment of shape "
+                             f"{segment.shape}")
     weighted = np.where(freqs >= low_hz, freqs, 0.0) * amplitude
     running = np.cumsum(weighted, axis=-1) * (rate_hz / segment.shape[-1])
     cutoffs = np.arange(0.0, float(rate_hz) / 2 + resolution_hz / 2, resolution_hz)

@@ -103,13 +103,26 @@ def spectrum_sum(segments, rate_hz: float, *, resolution_hz: float = 1.0):
 
     Returns ``(frequencies_hz, total (V/√Hz summed over segments), n_segments)``.
     """
+    return spectra_sum((amplitude_spectrum(segment, rate_hz) for segment in segments), rate_hz,
+                       resolution_hz=resolution_hz)
+
+
+def spectra_sum(spectra, rate_hz: float, *, resolution_hz: float = 1.0):
+    """:func:`spectrum_sum` of segments whose spectra are already known: ``spectra`` an iterable of
+    ``(frequencies_hz, amplitude)`` from :func:`amplitude_spectrum`, each for one segment (1-D),
+    or for several at once (2-D, one row a segment, the rows taken in order). The same sum, in the
+    same order, as :func:`spectrum_sum` of the segments; a recording's trials then need their
+    spectra only once for this sum and their features (:func:`synergysim.emg.activations.recording_activity`).
+
+    Returns ``(frequencies_hz, total (V/√Hz summed over segments), n_segments)``.
+    """
     grid = np.arange(0.0, float(rate_hz) / 2 + resolution_hz / 2, resolution_hz)
     total = np.zeros_like(grid)
     n = 0
-    for segment in segments:
-        freqs, amplitude = amplitude_spectrum(segment, rate_hz)
-        total += np.interp(grid, freqs, amplitude)
-        n += 1
+    for freqs, amplitude in spectra:
+        for row in np.atleast_2d(amplitude):
+            total += np.interp(grid, freqs, row)
+            n += 1
     return grid, total, n
 
 
