@@ -197,14 +197,16 @@ def activity_spectrogram(
     doubled = slice(None) if doubled.all() else doubled  # the EMG band: every kept bin
     times = np.arange(nperseg / 2, emg.shape[-1] - nperseg / 2 + 1, step) / float(rate_hz)
     total = None
-    detrended = np.empty(((emg.shape[1] - nperseg) // step + 1, nperseg))  # one channel's segments
+    # one channel's segments, zero-padded to nfft once (the FFT then copies nothing)
+    padded = np.zeros(((emg.shape[1] - nperseg) // step + 1, nfft))
+    detrended = padded[:, :nperseg]
     for channel in emg:  # one channel at a time: its segments stay in the cache
         # scipy.signal's steps: segments, their mean removed, the window, the real FFT (zero-padded)
         segments = np.lib.stride_tricks.sliding_window_view(channel, window_shape=nperseg)[::step]
         segments = np.subtract(segments, np.mean(segments, -1, keepdims=True), out=detrended)
         segments *= win
-        spectrum = sp_fft.rfft(segments, n=nfft)[:, kept]  # (n_times, n_kept)
-        power = np.conjugate(spectrum) * spectrum
+        spectrum = sp_fft.rfft(padded)[:, kept]  # (n_times, n_kept)
+        power = np.conjugate(spectrum) * spectrum  # scipy's product (numpy's complex rounding)
         power *= scale
         power[:, doubled] *= 2
         # summed over the channels in their order, as numpy sums scipy's (channel, ...) array
