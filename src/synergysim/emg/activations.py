@@ -355,7 +355,8 @@ def recording_activity(recording, rid: str, options: dict, *, trials=None) -> Re
         return activity
     rate = recording.rate_hz
     if method == "paper":
-        emg = remove_dc(np.vstack([recording.channel(m) for m in used]))
+        emg = remove_dc(np.ascontiguousarray(recording.emg) if used == list(recording.muscles) else
+                        np.vstack([recording.channel(m) for m in used]))  # (the same array, C order)
         spectra = []  # each trial's spectra of its usable channels, for the study's average spectrum
         usable = np.array([flag_of[muscle] != "flat" for muscle in used])
         for trial in rec_trials:
