@@ -1,9 +1,9 @@
 """Benchmark of issue 22 item 3 (activity location halved): the localisation and the recording
 stage's activity part per recording, before and after, in one run on one machine.
 
-*Before* is measured in the same process: the localisation with ``nfft="nperseg"`` (the
-spectrogram's segments not zero-padded: main before issue 22, bit for bit, as
-``tests/emg/test_trials.py`` holds) and, for the activity part, :func:`_recording_activity_before`
+*Before* is measured in the same process: the localisation with its spectrogram taken with
+``activity_spectrogram(..., nfft="nperseg")`` (the segments not zero-padded: main before issue 22,
+bit for bit, as ``tests/emg/test_trials.py`` holds; :func:`_unpadded`) and, for the activity part, :func:`_recording_activity_before`
 below, main's ``recording_activity`` (paper method) with its two spectra per channel and trial
 (one in ``frequency_weighted_curve``, one in ``spectrum_sum``). *After* is this checkout's
 defaults: segments zero-padded to ``scipy.fft.next_fast_len`` and one spectrum per trial.
@@ -28,6 +28,7 @@ Prints Markdown for benchmarks/README.md and writes ``bench_localisation.json`` 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import platform
@@ -56,13 +57,33 @@ def _recordings():
     return out
 
 
+@contextlib.contextmanager
+def _unpadded():
+    """main's localisation: the activity spectrogram with ``nfft="nperseg"`` (segments not
+    zero-padded), which is main's spectrogram bit for bit (``tests/emg/test_trials.py``)."""
+    from synergysim.emg import trials
+
+    padded = trials.activity_spectrogram
+    trials.activity_spectrogram = lambda *args, nfft=None, **options: padded(*args, nfft="nperseg", **options)
+    try:
+        yield
+    finally:
+        trials.activity_spectrogram = padded
+
+
+def _locate_before(recording, **options):
+    from synergysim.emg.trials import locate_recording_activity
+
+    with _unpadded():
+        return locate_recording_activity(recording, **options)
+
+
 def _recording_activity_before(recording, rid, options):
     """main's ``recording_activity`` before issue 22 for the paper method with localised trials
     (its other branches left out): the localisation unpadded, and each trial's spectrum taken once
     per trial for the feature curves and again per channel for the average spectrum."""
     from synergysim.emg.activations import RecordingActivity
     from synergysim.emg.quality import recording_quality
-    from synergysim.emg.trials import locate_recording_activity
 
     low_hz = float(options["low_hz"])
     used = list(recording.muscles)
@@ -72,7 +93,7 @@ def _recording_activity_before(recording, rid, options):
     quality.insert(0, "recording", rid)
     flag_of = dict(zip(quality["muscle"], quality["flag"]))
     good = [m for m in used if flag_of[m] != "flat"]
-    found = locate_recording_activity(recording, n_trials=options["n_trials"], muscles=good, nfft="nperseg")
+    found = _locate_before(recording, n_trials=options["n_trials"], muscles=good)
     notes.extend(f"{rid}: {note}" for note in found.notes)
     activity = RecordingActivity(rid, recording.subject, recording.knee_angle_deg, recording.position, used,
                                  list(found.trials), flag_of, quality, notes, float(recording.rate_hz), found)
@@ -121,7 +142,7 @@ def main(argv=None) -> int:
     recordings = _recordings()
     options = activation_options()
     workloads = {
-        "locate": (lambda rec: locate_recording_activity(rec, nfft="nperseg"),
+        "locate": (lambda rec: _locate_before(rec),
                    lambda rec: locate_recording_activity(rec)),
         "activity": (lambda rec: _recording_activity_before(rec, "r", options),
                      lambda rec: recording_activity(rec, "r", options)),
@@ -156,7 +177,7 @@ def main(argv=None) -> int:
         moved = [max(abs(a.start_s - b.start_s), abs(a.end_s - b.end_s)) for a, b in zip(before.trials, after.trials)]
         centre_error = [abs(t.centre_s - g["centre_s"]) for t, g in zip(after.trials, truth["trials"])]
         rows.append({
-            "rate_hz": recording.rate_hz, "nperseg": after.nperseg, "nfft_before": before.nfft, "nfft": after.nfft,
+            "rate_hz": recording.rate_hz, "nperseg": after.nperseg, "nfft_before": after.nperseg, "nfft": after.nfft,
             "n_samples": recording.n_samples, "n_channels": len(recording.muscles),
             "locate_s": {"before": best[("locate", 0, i)][1], "after": best[("locate", 1, i)][1]},
             "activity_s": {"before": best[("activity", 0, i)][1], "after": best[("activity", 1, i)][1]},

@@ -7,8 +7,8 @@ import pandas as pd
 import pytest
 
 from synergysim.emg.trials import (
-    Trial, activity_spectrogram, localise_trials, locate_activity, locate_recording_activity, trials_from_events,
-    trials_from_table,
+    Trial, activity_spectrogram, localise_trials, locate_activity, locate_recording_activity, segment_lengths,
+    trials_from_events, trials_from_table,
 )
 from synergysim.errors import InputError
 from synergysim.recording import Event, Recording
@@ -211,21 +211,33 @@ def test_localisation_is_unchanged_by_the_spectrogram_path(make_emg, monkeypatch
     assert ours.trials == reference.trials and len(ours.trials) == 6
 
 
-def test_segments_are_zero_padded_to_a_fast_fft_length(make_emg):
+def _unpadded(monkeypatch):
+    """The localisation's spectrogram without zero padding (nfft = nperseg: before issue 22)."""
+    import synergysim.emg.trials as trials
+
+    padded = trials.activity_spectrogram
+    monkeypatch.setattr(trials, "activity_spectrogram",
+                        lambda *args, nfft=None, **options: padded(*args, nfft="nperseg", **options))
+
+
+def test_segments_are_zero_padded_to_a_fast_fft_length(make_emg, monkeypatch):
     # at 1926.78 Hz a 0.25 s window is 482 = 2 x 241 samples; the FFT is 486 = 2 x 3^5 long, so the
     # grid is rate / 486, the window (and so the time grid) unchanged, and the trials still the truth
     rate = 1926.78
+    assert segment_lengths(rate) == (482, 486) and segment_lengths(rate, nfft="nperseg") == (482, 482)
+    assert segment_lengths(2000.0) == (500, 500)  # 2^2 x 5^3: already fast
     recording, truth = make_emg(rate_hz=rate, seed=6)
     padded = locate_recording_activity(recording)
-    plain = locate_recording_activity(recording, nfft="nperseg")
-    assert (padded.nperseg, padded.nfft) == (482, 486) and (plain.nperseg, plain.nfft) == (482, 482)
+    _unpadded(monkeypatch)
+    plain = locate_recording_activity(recording)
+    assert (padded.nperseg, padded.nfft) == (482, 486)
     np.testing.assert_allclose(np.diff(padded.frequencies_hz), rate / 486)
     np.testing.assert_allclose(np.diff(plain.frequencies_hz), rate / 482)
     np.testing.assert_array_equal(padded.times_s, plain.times_s)
     for found in (padded, plain):
         assert_matches_truth(found.trials, truth["trials"])
     # the same power per second of signal: the activity curve summed over the band, per Hz, agrees
-    per_hz = [found.curve * (rate / found.nfft) for found in (padded, plain)]
+    per_hz = [found.curve * (rate / n) for found, n in ((padded, 486), (plain, 482))]
     np.testing.assert_allclose(np.median(per_hz[0] / per_hz[1]), 1.0, atol=0.02)
 
 
@@ -233,5 +245,5 @@ def test_segments_are_zero_padded_to_a_fast_fft_length(make_emg):
 def test_an_unusable_fft_length_is_an_input_error(make_emg, nfft):
     recording, _ = make_emg(rate_hz=1926.78, seed=6, n_trials=1)
     with pytest.raises(InputError) as error:
-        locate_activity(recording.emg, recording.rate_hz, nfft=nfft)
+        activity_spectrogram(recording.emg, recording.rate_hz, nfft=nfft)
     assert error.value.source == "nfft"

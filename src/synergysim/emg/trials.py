@@ -28,7 +28,8 @@ What this implementation adds, each a keyword with the default given:
 - The spectrogram's windowed segments are zero-padded to a length with a fast FFT
   (``nfft="fast"``, :func:`segment_lengths`): the study's rates give awkward segment lengths
   (482 = 2 x 241 samples at 1926.8 Hz) that pocketfft transforms about 9 times slower. The
-  window stays ``window_s``; ``nfft="nperseg"`` gives the unpadded spectrogram of before.
+  window stays ``window_s``; ``activity_spectrogram(..., nfft="nperseg")`` is the unpadded
+  spectrogram of before.
 - Trials can instead be given: :func:`trials_from_events`, :func:`trials_from_table`.
 
 **Recordings without rest** (a sustained hold, contractions back to back): the EMG then has no
@@ -231,7 +232,6 @@ def locate_activity(
     window_s: float = 0.25,
     overlap: float = 0.5,
     band_hz: tuple[float, float] | None = (20.0, 450.0),
-    nfft: int | str = "fast",
     noise_percentile: float = 10.0,
     activity_percentile: float = 99.0,
     threshold_fraction: float = 0.5,
@@ -255,10 +255,9 @@ def locate_activity(
     n_trials : int or "auto", default=6
         k of K-means (the paper's 6 contractions per recording), or "auto" to choose k by the
         silhouette score between 2 and ``max_trials``.
-    window_s, overlap, band_hz, nfft
-        Spectrogram settings, see :func:`activity_spectrogram` (``nfft="nperseg"``: no zero
-        padding, the localisation before issue 22; the result's ``nperseg`` and ``nfft`` say
-        what was used).
+    window_s, overlap, band_hz
+        Spectrogram settings, see :func:`activity_spectrogram`; its segments are zero-padded to
+        a fast FFT length (``nfft="fast"``; the result's ``nperseg`` and ``nfft`` say the lengths).
     noise_percentile, activity_percentile : float, default=10, 99
         Percentiles of the activity curve taken as the noise floor and the activity level.
     threshold_fraction : float, default=0.5
@@ -289,7 +288,7 @@ def locate_activity(
         raise InputError("n_trials", f"expected a positive whole number or 'auto', got {n_trials!r}")
     if not 0 < threshold_fraction < 1:
         raise InputError("threshold_fraction", f"must lie between 0 and 1, got {threshold_fraction}")
-    nperseg, nfft = segment_lengths(rate_hz, window_s=window_s, nfft=nfft)
+    nperseg, nfft = segment_lengths(rate_hz, window_s=window_s)
     freqs, times, power = activity_spectrogram(emg, rate_hz, window_s=window_s, overlap=overlap, band_hz=band_hz,
                                                nfft=nfft)
     curve = power.sum(axis=0)
