@@ -3,16 +3,19 @@ stage's activity part per recording, before and after, in one run on one machine
 
 *Before* is measured in the same process: the localisation with its spectrogram taken with
 ``activity_spectrogram(..., nfft="nperseg")`` (the segments not zero-padded: main before issue 22,
-bit for bit, as ``tests/emg/test_trials.py`` holds; :func:`_unpadded`) and, for the activity part, :func:`_recording_activity_before`
-below, main's ``recording_activity`` (paper method) with its two spectra per channel and trial
-(one in ``frequency_weighted_curve``, one in ``spectrum_sum``). *After* is this checkout's
-defaults: segments zero-padded to ``scipy.fft.next_fast_len`` and one spectrum per trial.
+bit for bit, as ``tests/emg/test_trials.py`` holds; :func:`_unpadded`) and, for the activity part
+of a study's recording unit (the localisation, then ``recording_activity`` with those trials:
+the channels' quality and the paper's feature spectra), :func:`_unit_before`: main's feature loop
+with its two spectra per channel and trial (one in ``frequency_weighted_curve``, one in
+``spectrum_sum``). *After* is this checkout: segments zero-padded to ``scipy.fft.next_fast_len``
+and one spectrum per channel and trial.
 
 Recordings: ``simulate_recording`` (the synthetic study's generator; nothing read from disk), one
 per sampling rate of the synthetic paper-scale study (1e6 / 500, 506, 512, 519, 520 and 526 us:
 2000, 1976.3, 1953.1, 1926.8, 1923.1 and 1901.1 Hz; 0.25 s segments of 500, 494, 488, 482, 481
 and 475 samples), 7 channels, 6 trials of 5 s with 4 s rests (about 56 s, the study's size),
-subject p1..p6 at 60 degrees, seed 11.
+subject p1..p6 at 60 degrees, seed 11; the EMG array column-major, as a study's recordings read from
+Leeds CSV files hold it (the spectrogram's channels are then strided rows).
 
 Each workload runs ``--repeats`` times per recording and round, before and after alternating,
 ``--rounds`` rounds; per recording the fastest pass (CPU time of the process: the machine is
@@ -53,6 +56,7 @@ def _recordings():
     for i, period in enumerate(PERIODS_US):
         recording, truth = simulate_recording(subject=f"p{i + 1}", knee_angle_deg=60, seed=11, rate_hz=1e6 / period,
                                               rest_s=4.0, trial_s=5.0)
+        recording.emg = np.asfortranarray(recording.emg)  # column-major, as the Leeds CSV reader gives
         out.append((recording, truth))
     return out
 
@@ -78,26 +82,42 @@ def _locate_before(recording, **options):
         return locate_recording_activity(recording, **options)
 
 
-def _recording_activity_before(recording, rid, options):
-    """main's ``recording_activity`` before issue 22 for the paper method with localised trials
-    (its other branches left out): the localisation unpadded, and each trial's spectrum taken once
-    per trial for the feature curves and again per channel for the average spectrum."""
+def _unit_before(recording, rid, options):
+    """What a study's recording unit does for the activity (``study.stages._recording_part``: the
+    localisation, then ``recording_activity`` with its trials) as main did it before issue 22:
+    the localisation unpadded, the quality, and each trial's spectrum taken once per trial for the
+    feature curves and again per channel for the average spectrum (main's loop, paper method)."""
     from synergysim.emg.activations import RecordingActivity
     from synergysim.emg.quality import recording_quality
 
-    low_hz = float(options["low_hz"])
+    found = _locate_before(recording)
     used = list(recording.muscles)
     recording.require_muscles(used)
     notes = [f"{rid}: warning: {text}" for text in recording.warnings]
     quality = recording_quality(recording, **(options["quality"] or {}))
     quality.insert(0, "recording", rid)
     flag_of = dict(zip(quality["muscle"], quality["flag"]))
-    good = [m for m in used if flag_of[m] != "flat"]
-    found = _locate_before(recording, n_trials=options["n_trials"], muscles=good)
-    notes.extend(f"{rid}: {note}" for note in found.notes)
     activity = RecordingActivity(rid, recording.subject, recording.knee_angle_deg, recording.position, used,
-                                 list(found.trials), flag_of, quality, notes, float(recording.rate_hz), found)
-    return _features_before(recording, activity, low_hz)
+                                 list(found.trials), flag_of, quality, notes, float(recording.rate_hz))
+    return _features_before(recording, activity, float(options["low_hz"]))
+
+
+def _row_major(recording):
+    """A copy of ``recording`` whose EMG array is row-major (the same values)."""
+    import copy
+
+    other = copy.copy(recording)
+    other.emg = np.ascontiguousarray(recording.emg)
+    return other
+
+
+def _unit_after(recording, rid, options):
+    """The same with this checkout's code."""
+    from synergysim.emg.activations import recording_activity
+    from synergysim.emg.trials import locate_recording_activity
+
+    found = locate_recording_activity(recording)
+    return recording_activity(recording, rid, options, trials=found.trials)
 
 
 def _features_before(recording, activity, low_hz):
@@ -136,7 +156,7 @@ def main(argv=None) -> int:
 
     import dataclasses
 
-    from synergysim.emg.activations import activation_options, recording_activity
+    from synergysim.emg.activations import activation_options
     from synergysim.emg.trials import locate_recording_activity
 
     recordings = _recordings()
@@ -144,20 +164,23 @@ def main(argv=None) -> int:
     workloads = {
         "locate": (lambda rec: _locate_before(rec),
                    lambda rec: locate_recording_activity(rec)),
-        "activity": (lambda rec: _recording_activity_before(rec, "r", options),
-                     lambda rec: recording_activity(rec, "r", options)),
+        "activity": (lambda rec: _unit_before(rec, "r", options), lambda rec: _unit_after(rec, "r", options),
+                     # what if the reader gave the EMG row-major (the quality's std reads each channel
+                     # contiguously; another area's change, and the quality table's std_v changes bits)
+                     lambda rec: _unit_after(_row_major(rec), "r", options)),
     }
     for recording, _ in recordings:  # warm up: imports, threadpoolctl's scan, caches
         for sides in workloads.values():
             for side in sides:
                 side(recording)
-    best = {(w, side, i): [np.inf, np.inf] for w in workloads for side in (0, 1) for i in range(len(recordings))}
+    best = {(w, side, i): [np.inf, np.inf] for w, sides in workloads.items() for side in range(len(sides))
+            for i in range(len(recordings))}
     answers = {}
     loads = [os.getloadavg()[0]]
     for _ in range(args.rounds):
         for i, (recording, _) in enumerate(recordings):
             for name, sides in workloads.items():
-                for side in (0, 1):  # before, after, interleaved
+                for side in range(len(sides)):  # before, after, interleaved
                     for _ in range(args.repeats):
                         answer, wall, cpu = _timed(lambda: sides[side](recording))
                         slot = best[(name, side, i)]
@@ -180,7 +203,8 @@ def main(argv=None) -> int:
             "rate_hz": recording.rate_hz, "nperseg": after.nperseg, "nfft_before": after.nperseg, "nfft": after.nfft,
             "n_samples": recording.n_samples, "n_channels": len(recording.muscles),
             "locate_s": {"before": best[("locate", 0, i)][1], "after": best[("locate", 1, i)][1]},
-            "activity_s": {"before": best[("activity", 0, i)][1], "after": best[("activity", 1, i)][1]},
+            "activity_s": {"before": best[("activity", 0, i)][1], "after": best[("activity", 1, i)][1],
+                           "after_row_major": best[("activity", 2, i)][1]},
             "wall_locate_s": {"before": best[("locate", 0, i)][0], "after": best[("locate", 1, i)][0]},
             "wall_activity_s": {"before": best[("activity", 0, i)][0], "after": best[("activity", 1, i)][0]},
             "n_trials": {"before": len(before.trials), "after": len(after.trials), "truth": len(truth["trials"])},
@@ -200,6 +224,10 @@ def main(argv=None) -> int:
         summary[key] = {"before_median": statistics.median(b), "after_median": statistics.median(a),
                         "ratio_median": statistics.median(x / y for x, y in zip(a, b)),
                         "study_before": study_b, "study_after": study_a, "study_ratio": study_a / study_b}
+        if key == "activity_s":
+            c = [r[key]["after_row_major"] for r in rows]
+            study_c = sum(w * x for w, x in zip(weights, c)) / sum(weights)
+            summary[key].update(study_after_row_major=study_c, study_ratio_row_major=study_c / study_b)
     result = {"benchmark": "bench_localisation", "date_utc": time.strftime("%Y-%m-%d %H:%M", time.gmtime()),
               "rounds": args.rounds, "repeats": args.repeats, "clock": "process CPU time, best pass",
               "load_average_1min": loads, "python": sys.version.split()[0], "machine": platform.machine(),
@@ -221,6 +249,9 @@ def main(argv=None) -> int:
         print(f"\n{label}: the paper-scale study's mix of rates {s['study_before'] * 1e3:.1f} -> "
               f"{s['study_after'] * 1e3:.1f} ms per recording, {s['study_ratio']:.2f}x; median over the rates "
               f"{s['before_median'] * 1e3:.1f} -> {s['after_median'] * 1e3:.1f} ms (ratio {s['ratio_median']:.2f})")
+    s = summary["activity_s"]
+    print(f"activity part with a row-major EMG array (the reader's layout changed): {s['study_after_row_major'] * 1e3:.1f} "
+          f"ms per recording, {s['study_ratio_row_major']:.2f}x")
     print(f"load average (1 min) during the run: {min(loads):.1f}-{max(loads):.1f}")
     return 0 if all(r["feature_bits_equal"] for r in rows) else 1
 
