@@ -607,7 +607,7 @@ def _select_channels(recording, muscles):
     if muscles is None:
         return recording.emg
     recording.require_muscles(muscles)
-    if list(muscles) == list(recording.muscles):  # every channel in order: what vstack gives, without a copy
+    if list(muscles) == list(recording.muscles):  # every channel in order: what vstack gives (copied only if column-major)
         return np.ascontiguousarray(recording.emg)
     return np.vstack([recording.channel(m) for m in muscles])
 
