@@ -232,6 +232,7 @@ def locate_activity(
     window_s: float = 0.25,
     overlap: float = 0.5,
     band_hz: tuple[float, float] | None = (20.0, 450.0),
+    nfft: int | str = "fast",
     noise_percentile: float = 10.0,
     activity_percentile: float = 99.0,
     threshold_fraction: float = 0.5,
@@ -255,9 +256,10 @@ def locate_activity(
     n_trials : int or "auto", default=6
         k of K-means (the paper's 6 contractions per recording), or "auto" to choose k by the
         silhouette score between 2 and ``max_trials``.
-    window_s, overlap, band_hz
-        Spectrogram settings, see :func:`activity_spectrogram`; its segments are zero-padded to
-        a fast FFT length (``nfft="fast"``; the result's ``nperseg`` and ``nfft`` say the lengths).
+    window_s, overlap, band_hz, nfft
+        Spectrogram settings, see :func:`activity_spectrogram`; by default its segments are
+        zero-padded to a fast FFT length (``nfft="fast"``; ``"nperseg"`` as before issue 22; the
+        result's ``nperseg`` and ``nfft`` say the lengths).
     noise_percentile, activity_percentile : float, default=10, 99
         Percentiles of the activity curve taken as the noise floor and the activity level.
     threshold_fraction : float, default=0.5
@@ -288,7 +290,7 @@ def locate_activity(
         raise InputError("n_trials", f"expected a positive whole number or 'auto', got {n_trials!r}")
     if not 0 < threshold_fraction < 1:
         raise InputError("threshold_fraction", f"must lie between 0 and 1, got {threshold_fraction}")
-    nperseg, nfft = segment_lengths(rate_hz, window_s=window_s)
+    nperseg, nfft = segment_lengths(rate_hz, window_s=window_s, nfft=nfft)
     freqs, times, power = activity_spectrogram(emg, rate_hz, window_s=window_s, overlap=overlap, band_hz=band_hz,
                                                nfft=nfft)
     curve = power.sum(axis=0)
@@ -431,7 +433,7 @@ def locate_recording_activity(recording, *, n_trials: int | str = PAPER_N_TRIALS
     try:
         found = locate_activity(emg, recording.rate_hz, n_trials=n_trials, **params)
     except InputError as error:
-        if error.source in (None, "window_s"):
+        if error.source in (None, "window_s", "nfft"):
             raise InputError(recording.source, error.reason) from None
         raise
     if found.trials or not from_signals:

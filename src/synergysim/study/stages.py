@@ -43,7 +43,7 @@ from synergysim.recording import CANONICAL_MUSCLES
 PASSIVE_ROW = "passive"
 
 #: Bumped when a unit's output changes meaning, so old cache entries are not reused.
-UNIT_VERSION = "6"  # 5: the cache holds data, not pickles (issue 20); 6: the built-in knee is gait2392's whole knee (issue 18)
+UNIT_VERSION = "7"  # 5: the cache holds data, not pickles (issue 20); 6: the built-in knee is gait2392's whole knee (issue 18); 7: the activity spectrogram zero-pads to a fast FFT length (issue 22)
 
 
 def _options(section: dict, *drop: str) -> dict:
@@ -329,6 +329,7 @@ def _recording_part(rid: str, recording, path: Path, root: Path, config: dict) -
         "muscles": ",".join(recording.muscles),
         "n_trials": len(trials),
         "snr_db": float(localisation.snr_db),
+        "spectrogram_nfft": localisation.nfft,  # the FFT length the activity curve's segments are padded to
         "localised_from": localisation.method,
         "warnings": "\n".join(warnings),  # one line per warning
     }
