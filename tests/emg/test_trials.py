@@ -211,16 +211,7 @@ def test_localisation_is_unchanged_by_the_spectrogram_path(make_emg, monkeypatch
     assert ours.trials == reference.trials and len(ours.trials) == 6
 
 
-def _unpadded(monkeypatch):
-    """The localisation's spectrogram without zero padding (nfft = nperseg: before issue 22)."""
-    import synergysim.emg.trials as trials
-
-    padded = trials.activity_spectrogram
-    monkeypatch.setattr(trials, "activity_spectrogram",
-                        lambda *args, nfft=None, **options: padded(*args, nfft="nperseg", **options))
-
-
-def test_segments_are_zero_padded_to_a_fast_fft_length(make_emg, monkeypatch):
+def test_segments_are_zero_padded_to_a_fast_fft_length(make_emg):
     # at 1926.78 Hz a 0.25 s window is 482 = 2 x 241 samples; the FFT is 486 = 2 x 3^5 long, so the
     # grid is rate / 486, the window (and so the time grid) unchanged, and the trials still the truth
     rate = 1926.78
@@ -228,9 +219,8 @@ def test_segments_are_zero_padded_to_a_fast_fft_length(make_emg, monkeypatch):
     assert segment_lengths(2000.0) == (500, 500)  # 2^2 x 5^3: already fast
     recording, truth = make_emg(rate_hz=rate, seed=6)
     padded = locate_recording_activity(recording)
-    _unpadded(monkeypatch)
-    plain = locate_recording_activity(recording)
-    assert (padded.nperseg, padded.nfft) == (482, 486)
+    plain = locate_recording_activity(recording, nfft="nperseg")  # [trials] nfft = "nperseg"
+    assert (padded.nperseg, padded.nfft) == (482, 486) and (plain.nperseg, plain.nfft) == (482, 482)
     np.testing.assert_allclose(np.diff(padded.frequencies_hz), rate / 486)
     np.testing.assert_allclose(np.diff(plain.frequencies_hz), rate / 482)
     np.testing.assert_array_equal(padded.times_s, plain.times_s)
