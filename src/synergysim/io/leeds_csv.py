@@ -132,6 +132,108 @@ def read_leeds_csv(path, *, mapping=None, unit="V", unknown_channels="error", re
     )
 
 
+#: Rows formatted at a time (bounds the memory of the formatted text, about 100 bytes a row).
+ROWS_PER_CHUNK = 1 << 17
+
+
+def _columns(recording) -> tuple[list[str], list[tuple[np.ndarray, int]]]:
+    """The layout's column names and (values, decimals) of each column (see :func:`format_leeds_csv`)."""
+    period_us = 1e6 / recording.rate_hz
+    exact = abs(period_us - round(period_us)) < 1e-9
+    times = np.arange(recording.n_samples) * (round(period_us) * 1e-6) if exact else recording.times()
+    extra = [(label, recording.aux[name].data) for label, name in LAYOUT_COLUMNS if name in recording.aux]
+    names = ["Times", *recording.muscles, *(e[0] for e in extra)]
+    columns = [(np.asarray(times, dtype=float), TIME_DECIMALS if exact else TIME_DECIMALS_INEXACT)]
+    columns += [(np.asarray(row, dtype=float), EMG_DECIMALS) for row in recording.emg]
+    columns += [(np.asarray(data, dtype=float), AUX_DECIMALS) for _, data in extra]
+    return names, columns
+
+
+#: The 10,000 four-digit strings ``0000`` ... ``9999``, one row of ASCII bytes each.
+_FOUR_DIGITS = np.frombuffer("".join(f"{i:04d}" for i in range(10000)).encode("ascii"), dtype=np.uint8).reshape(-1, 4)
+_BLANK, _MINUS, _POINT = ord(" "), ord("-"), ord(".")
+
+
+def _fixed_decimals(values: np.ndarray, decimals: int, separator: str) -> tuple[np.ndarray, np.ndarray]:
+    """``"%.{decimals}f" % v`` of each value, then ``separator``, as a fixed-width byte matrix.
+
+    Each row of the matrix is one value's field: the sign (``-`` or a blank), the integer digits
+    with blanks for its leading zeros, the point, the decimals and the separator; deleting the
+    blanks leaves the text ``%`` prints. The value scaled by ``10**decimals`` (a power of ten that
+    float64 holds exactly) is rounded to the nearest integer. ``%`` rounds the exact binary value
+    half to even; the float64 product differs from the exact one by at most 2**-52 of itself, so
+    the two roundings agree unless the product's fraction is within that of one half (exact ties
+    included: the product then holds the tie exactly). Those values are flagged, and so are those
+    this cannot print: NaN, infinities and values too large to scale exactly (their margin
+    exceeds a half); their rows are printed by ``%`` instead (:func:`leeds_csv_chunks`). A
+    negative value gets its ``-`` even when it rounds to zero (``-0.00``), as from ``%``.
+
+    Returns
+    -------
+    field : array of uint8 (n, width)
+    unsure : array of bool (n,)
+    """
+    with np.errstate(over="ignore", invalid="ignore"):  # inf and NaN compare False below: unsure
+        scaled = np.abs(values * 10.0 ** decimals)
+        sure = np.abs(scaled - np.floor(scaled) - 0.5) > scaled * 2.0 ** -52
+    units = np.rint(np.where(sure, scaled, 0.0)).astype(np.int64)
+    negative = np.signbit(values)  # "-" for every negative, "-0.00" included, as % prints
+    unsure = ~sure
+    n_digits = max(len(str(int(units.max()))) if len(units) else 1, decimals + 1)
+    n_groups = -(-n_digits // 4)
+    digits = np.empty((len(units), 4 * n_groups), dtype=np.uint8)
+    rest = units
+    for group in range(n_groups - 1, 0, -1):
+        rest, low = np.divmod(rest, 10000)
+        digits[:, 4 * group:4 * group + 4] = _FOUR_DIGITS[low]
+    digits[:, :4] = _FOUR_DIGITS[rest]
+    digits = digits[:, 4 * n_groups - n_digits:]
+    n_integer = n_digits - decimals
+    field = np.empty((len(units), n_digits + 3), dtype=np.uint8)
+    field[:, 0] = np.where(negative, _MINUS, _BLANK)
+    field[:, 1:1 + n_integer] = digits[:, :n_integer]
+    for k in range(n_integer - 1):  # a leading zero of the integer part (never its units digit)
+        field[units < 10 ** (n_digits - 1 - k), 1 + k] = _BLANK
+    field[:, 1 + n_integer] = _POINT
+    field[:, 2 + n_integer:2 + n_digits] = digits[:, n_integer:]
+    field[:, -1] = ord(separator)
+    return field, unsure
+
+
+def leeds_csv_chunks(recording):
+    """The bytes of ``recording``'s Leeds CSV (:func:`format_leeds_csv`), chunk by chunk.
+
+    The values are printed by numpy (:func:`_fixed_decimals`) a block of rows at a time; a row
+    holding a value that cannot be printed so with certainty (an exact tie of the rounding, NaN,
+    ...) is printed by ``%`` instead. The bytes are those of ``%`` formatting every row, the
+    writer's reference (``tests/io/test_leeds_csv_writer.py`` holds them to it).
+    """
+    names, columns = _columns(recording)
+    yield (",".join(f'"{name}"' for name in names) + "\n").encode("utf-8")
+    row = ",".join(f"%.{decimals}f" for _, decimals in columns) + "\n"
+    n_rows = len(columns[0][0])
+    for first in range(0, n_rows, ROWS_PER_CHUNK):
+        last = min(first + ROWS_PER_CHUNK, n_rows)
+        fields, unsure = [], np.zeros(last - first, dtype=bool)
+        for j, (values, decimals) in enumerate(columns):
+            field, flagged = _fixed_decimals(values[first:last], decimals, "\n" if j == len(columns) - 1 else ",")
+            fields.append(field)
+            unsure |= flagged
+        table = np.hstack(fields)
+        text = table.tobytes().translate(None, b" ")
+        if not unsure.any():
+            yield text
+            continue
+        # where each row ends in the text: its field widths less its blanks
+        ends = np.cumsum(table.shape[1] - np.count_nonzero(table == _BLANK, axis=1)).tolist()
+        text, start = memoryview(text), 0
+        for i in np.flatnonzero(unsure).tolist():
+            yield text[start:ends[i - 1] if i else 0]
+            yield (row % tuple(float(values[first + i]) for values, _ in columns)).encode("ascii")
+            start = ends[i]
+        yield text[start:]
+
+
 def format_leeds_csv(stream, recording) -> None:
     """Write ``recording`` in the Leeds layout to a text ``stream``.
 
@@ -139,20 +241,12 @@ def format_leeds_csv(stream, recording) -> None:
     and ``"Angle"`` when it has the ``torque`` and ``knee_angle`` signals), then one row per
     sample: Times in seconds from 0 (6 decimals when the sample period is a whole number of
     microseconds, which makes the column exact, else 9), EMG in volts with 7 decimals (0.1 uV),
-    torque (N·m, knee extension positive) and angle (degrees of knee flexion) with 2.
+    torque (N·m, knee extension positive) and angle (degrees of knee flexion) with 2. Each value
+    is printed as Python's ``"%.7f"`` (etc.) prints it: rounded half to even from its exact
+    binary value, ``-0.0000000`` for a negative that rounds to zero, ``nan``/``inf`` as such.
     """
-    period_us = 1e6 / recording.rate_hz
-    exact = abs(period_us - round(period_us)) < 1e-9
-    times = np.arange(recording.n_samples) * (round(period_us) * 1e-6) if exact else recording.times()
-    extra = [(label, recording.aux[name].data) for label, name in LAYOUT_COLUMNS if name in recording.aux]
-    stream.write(",".join(f'"{name}"' for name in ("Times", *recording.muscles, *(e[0] for e in extra))) + "\n")
-    row = (f"%.{TIME_DECIMALS}f" if exact else f"%.{TIME_DECIMALS_INEXACT}f") \
-        + f",%.{EMG_DECIMALS}f" * recording.emg.shape[0] + f",%.{AUX_DECIMALS}f" * len(extra)
-    table = np.column_stack([times, recording.emg.T, *(e[1] for e in extra)]).tolist()
-    chunk = 20000
-    for first in range(0, len(table), chunk):
-        stream.write("\n".join(row % tuple(values) for values in table[first:first + chunk]))
-        stream.write("\n")
+    for chunk in leeds_csv_chunks(recording):
+        stream.write(bytes(chunk).decode("utf-8"))
 
 
 def write_leeds_csv(path, recording) -> None:
@@ -177,5 +271,6 @@ def write_leeds_csv(path, recording) -> None:
         if signal.unit != LAYOUT_UNITS[name]:
             raise InputError(path, f"the {name} signal is in {signal.unit}; the layout's column is in "
                              f"{LAYOUT_UNITS[name]}")
-    with atomic_open(path, "w", encoding="utf-8", newline="\n") as stream:
-        format_leeds_csv(stream, recording)
+    with atomic_open(path, "wb") as stream:
+        for chunk in leeds_csv_chunks(recording):
+            stream.write(chunk)
