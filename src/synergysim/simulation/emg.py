@@ -35,6 +35,8 @@ De Luca CJ (1997). The use of surface electromyography in biomechanics. J Appl B
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 from synergysim.simulation.patterns import SubjectPattern
@@ -115,6 +117,18 @@ def trial_activations(rng: np.random.Generator, trials: list[dict], full: dict[s
 
 def band_sos(rate_hz: float) -> np.ndarray:
     """The acquisition band (:data:`ACQUISITION_BAND_HZ`) as second-order sections."""
+    return _band_sos(float(rate_hz)).copy()
+
+
+def shwedyk_sos(fl_hz: float, fh_hz: float, rate_hz: float) -> np.ndarray:
+    """Shwedyk et al. (1977) EMG spectrum as a filter: high-pass at fl, two low-passes at fh."""
+    return _shwedyk_sos(float(fl_hz), float(fh_hz), float(rate_hz)).copy()
+
+
+# The filters are designed once per rate and spectrum (a subject's channels keep their spectra at every angle);
+# the cached arrays are only handed out as copies.
+@lru_cache(maxsize=64)
+def _band_sos(rate_hz: float) -> np.ndarray:
     from scipy import signal
 
     low, high = ACQUISITION_BAND_HZ
@@ -124,8 +138,8 @@ def band_sos(rate_hz: float) -> np.ndarray:
     ])
 
 
-def shwedyk_sos(fl_hz: float, fh_hz: float, rate_hz: float) -> np.ndarray:
-    """Shwedyk et al. (1977) EMG spectrum as a filter: high-pass at fl, two low-passes at fh."""
+@lru_cache(maxsize=1024)
+def _shwedyk_sos(fl_hz: float, fh_hz: float, rate_hz: float) -> np.ndarray:
     from scipy import signal
 
     lowpass = signal.butter(1, fh_hz, "lowpass", fs=rate_hz, output="sos")
@@ -195,16 +209,23 @@ def emg_channels(rng: np.random.Generator, t: np.ndarray, rate_hz: float, trials
     emg = np.empty((len(names), n_samples))
     envelopes = np.zeros((len(names), n_samples)) if keep_envelopes else None
     channels: dict[str, dict] = {}
+    # what every channel shares: each contraction's samples and shape there, the mains' phase advance
+    contractions = []
+    for shape in shapes:
+        inside = np.flatnonzero(shape > 0)
+        contractions.append((inside, shape[inside]))
+    line_arg = 2 * np.pi * line_hz * t
+    line3_arg = 2 * np.pi * 3 * line_hz * t
     for j, m in enumerate(names):
         fl, fh = pattern.spectrum_hz[m]
         carrier = coloured_noise(rng, np.vstack([shwedyk_sos(fl, fh, rate_hz), band]), n_samples, warmup)
         fluctuation = coloured_noise(rng, fluctuation_sos, n_samples, warmup) * FLUCTUATION_SD
         envelope = np.zeros(n_samples)
-        for shape, trial in zip(shapes, trials):
-            inside = shape > 0
+        for (inside, weights), trial in zip(contractions, trials):
+            during = fluctuation[inside]
             # zero mean over the contraction (weighted by its shape), so its RMS is the truth
-            wobble = fluctuation[inside] - np.average(fluctuation[inside], weights=shape[inside])
-            envelope[inside] += trial["activations"][m] * shape[inside] * (1.0 + wobble)
+            wobble = during - np.average(during, weights=weights)
+            envelope[inside] += trial["activations"][m] * weights * (1.0 + wobble)
         if envelopes is not None:
             envelopes[j] = envelope
         noise_rms = round(float(uniform(rng, NOISE_RMS_V)), 9)
@@ -212,7 +233,7 @@ def emg_channels(rng: np.random.Generator, t: np.ndarray, rate_hz: float, trials
         offset_v = round(float(rng.uniform(-OFFSET_V, OFFSET_V)), 9)
         line_v = round(float(uniform(rng, LINE_AMPLITUDE_V)), 9)
         phase, phase3 = rng.uniform(0.0, 2 * np.pi, 2)
-        line = line_v * (np.sin(2 * np.pi * line_hz * t + phase) + 0.2 * np.sin(2 * np.pi * 3 * line_hz * t + phase3))
+        line = line_v * (np.sin(line_arg + phase) + 0.2 * np.sin(line3_arg + phase3))
         emg[j] = pattern.emg_gain_v[m] * envelope * carrier + noise + offset_v + line
         channels[m] = {
             "emg_gain_v": pattern.emg_gain_v[m], "noise_rms_v": noise_rms, "dc_offset_v": offset_v,
