@@ -137,101 +137,117 @@ ROWS_PER_CHUNK = 1 << 17
 
 
 def _columns(recording) -> tuple[list[str], list[tuple[np.ndarray, int]]]:
-    """The layout's column names and (values, decimals) of each column (see :func:`format_leeds_csv`)."""
+    """The layout's column names, and its columns in blocks of equal decimals: (values (n, columns), decimals).
+
+    The blocks are the Times (see :func:`format_leeds_csv`), the EMG (volts) and the dynamometer's
+    Torque and Angle, in the file's column order.
+    """
     period_us = 1e6 / recording.rate_hz
     exact = abs(period_us - round(period_us)) < 1e-9
     times = np.arange(recording.n_samples) * (round(period_us) * 1e-6) if exact else recording.times()
     extra = [(label, recording.aux[name].data) for label, name in LAYOUT_COLUMNS if name in recording.aux]
     names = ["Times", *recording.muscles, *(e[0] for e in extra)]
-    columns = [(np.asarray(times, dtype=float), TIME_DECIMALS if exact else TIME_DECIMALS_INEXACT)]
-    columns += [(np.asarray(row, dtype=float), EMG_DECIMALS) for row in recording.emg]
-    columns += [(np.asarray(data, dtype=float), AUX_DECIMALS) for _, data in extra]
-    return names, columns
+    blocks = [(np.asarray(times, dtype=float)[:, None], TIME_DECIMALS if exact else TIME_DECIMALS_INEXACT)]
+    if len(recording.muscles):
+        blocks.append((np.asarray(recording.emg, dtype=float).T, EMG_DECIMALS))
+    if extra:
+        blocks.append((np.column_stack([np.asarray(e[1], dtype=float) for e in extra]), AUX_DECIMALS))
+    return names, blocks
 
 
-#: The 10,000 four-digit strings ``0000`` ... ``9999``, one row of ASCII bytes each.
-_FOUR_DIGITS = np.frombuffer("".join(f"{i:04d}" for i in range(10000)).encode("ascii"), dtype=np.uint8).reshape(-1, 4)
+#: The 10,000 four-digit strings ``0000`` ... ``9999`` in ASCII, one uint32 each (its bytes in order).
+_FOUR_DIGITS = np.frombuffer("".join(f"{i:04d}" for i in range(10000)).encode("ascii"), dtype=np.uint32)
 _BLANK, _MINUS, _POINT = ord(" "), ord("-"), ord(".")
 
 
-def _fixed_decimals(values: np.ndarray, decimals: int, separator: str) -> tuple[np.ndarray, np.ndarray]:
-    """``"%.{decimals}f" % v`` of each value, then ``separator``, as a fixed-width byte matrix.
+def _rounded(values: np.ndarray, decimals: int) -> tuple[np.ndarray, np.ndarray]:
+    """``|values|`` in units of ``10**-decimals`` rounded as ``"%.{decimals}f"`` rounds, and where that is unsure.
 
-    Each row of the matrix is one value's field: the sign (``-`` or a blank), the integer digits
-    with blanks for its leading zeros, the point, the decimals and the separator; deleting the
-    blanks leaves the text ``%`` prints. The value scaled by ``10**decimals`` (a power of ten that
-    float64 holds exactly) is rounded to the nearest integer. ``%`` rounds the exact binary value
-    half to even; the float64 product differs from the exact one by at most 2**-52 of itself, so
-    the two roundings agree unless the product's fraction is within that of one half (exact ties
-    included: the product then holds the tie exactly). Those values are flagged, and so are those
-    this cannot print: NaN, infinities and values too large to scale exactly (their margin
-    exceeds a half); their rows are printed by ``%`` instead (:func:`leeds_csv_chunks`). A
-    negative value gets its ``-`` even when it rounds to zero (``-0.00``), as from ``%``.
-
-    Returns
-    -------
-    field : array of uint8 (n, width)
-    unsure : array of bool (n,)
+    ``%`` rounds the exact binary value half to even. The value scaled by ``10**decimals`` (a power of
+    ten that float64 holds exactly) differs from the exact product by at most 2**-52 of itself, so
+    rounding it to the nearest integer gives ``%``'s digits unless it lies within that of a half
+    (an exact tie included: the product then holds it exactly). Those values are unsure, and so
+    are NaN, infinities and values too large to scale exactly (their margin exceeds a half).
     """
     with np.errstate(over="ignore", invalid="ignore"):  # inf and NaN compare False below: unsure
         scaled = np.abs(values * 10.0 ** decimals)
-        sure = np.abs(scaled - np.floor(scaled) - 0.5) > scaled * 2.0 ** -52
-    units = np.rint(np.where(sure, scaled, 0.0)).astype(np.int64)
-    negative = np.signbit(values)  # "-" for every negative, "-0.00" included, as % prints
+        units = np.rint(scaled)
+        # the margin to the nearest half: scaled - units is exact (Sterbenz), and so is 0.5 less it where small
+        sure = 0.5 - np.abs(scaled - units) > scaled * 2.0 ** -52
     unsure = ~sure
-    n_digits = max(len(str(int(units.max()))) if len(units) else 1, decimals + 1)
+    if unsure.any():
+        units[unsure] = 0.0
+    return units.astype(np.int64), unsure
+
+
+def _print_block(region: np.ndarray, values: np.ndarray, units: np.ndarray, decimals: int) -> None:
+    """Print ``values`` (n, columns), rounded to ``units`` of ``10**-decimals`` (:func:`_rounded`), into
+    ``region`` (n, columns, width) of the row table.
+
+    Each column's field: the sign (``-`` or a blank), the integer digits with blanks for its leading
+    zeros, the point (already in the table), the decimals, the separator (already in the table);
+    deleting the blanks leaves what ``%`` prints. A negative value gets its ``-`` even when it
+    rounds to zero (``-0.00``), as from ``%``.
+    """
+    n_digits = region.shape[2] - 3
     n_groups = -(-n_digits // 4)
-    digits = np.empty((len(units), 4 * n_groups), dtype=np.uint8)
-    rest = units
+    digits = np.empty(units.shape + (n_groups,), dtype=np.uint32)  # four digits a word, most significant first
+    rest = units.astype(np.int32) if n_digits < 10 else units  # int32 divides several times faster
     for group in range(n_groups - 1, 0, -1):
-        rest, low = np.divmod(rest, 10000)
-        digits[:, 4 * group:4 * group + 4] = _FOUR_DIGITS[low]
-    digits[:, :4] = _FOUR_DIGITS[rest]
-    digits = digits[:, 4 * n_groups - n_digits:]
+        high = rest // 10000
+        digits[..., group] = _FOUR_DIGITS[rest - high * 10000]
+        rest = high
+    digits[..., 0] = _FOUR_DIGITS[rest]
+    digits = digits.view(np.uint8)[..., 4 * n_groups - n_digits:]
     n_integer = n_digits - decimals
-    field = np.empty((len(units), n_digits + 3), dtype=np.uint8)
-    field[:, 0] = np.where(negative, _MINUS, _BLANK)
-    field[:, 1:1 + n_integer] = digits[:, :n_integer]
+    region[..., 0] = _BLANK + (_MINUS - _BLANK) * np.signbit(values).view(np.uint8)
+    region[..., 1:1 + n_integer] = digits[..., :n_integer]
     for k in range(n_integer - 1):  # a leading zero of the integer part (never its units digit)
-        field[units < 10 ** (n_digits - 1 - k), 1 + k] = _BLANK
-    field[:, 1 + n_integer] = _POINT
-    field[:, 2 + n_integer:2 + n_digits] = digits[:, n_integer:]
-    field[:, -1] = ord(separator)
-    return field, unsure
+        np.copyto(region[..., 1 + k], _BLANK, where=units < 10 ** (n_digits - 1 - k))
+    region[..., 2 + n_integer:2 + n_digits] = digits[..., n_integer:]
 
 
 def leeds_csv_chunks(recording):
     """The bytes of ``recording``'s Leeds CSV (:func:`format_leeds_csv`), chunk by chunk.
 
-    The values are printed by numpy (:func:`_fixed_decimals`) a block of rows at a time; a row
-    holding a value that cannot be printed so with certainty (an exact tie of the rounding, NaN,
-    ...) is printed by ``%`` instead. The bytes are those of ``%`` formatting every row, the
-    writer's reference (``tests/io/test_leeds_csv_writer.py`` holds them to it).
+    The values are printed by numpy into a table of fixed-width fields a block of rows at a time
+    (:func:`_print_block`), the blanks of the table deleted; a row holding a value that cannot be
+    printed so with certainty (a near tie of the rounding, NaN, ...) is printed by ``%`` instead.
+    The bytes are those of ``%`` formatting every row, the writer's reference
+    (``tests/io/test_leeds_csv_writer.py`` holds them to it).
     """
-    names, columns = _columns(recording)
+    names, blocks = _columns(recording)
     yield (",".join(f'"{name}"' for name in names) + "\n").encode("utf-8")
-    row = ",".join(f"%.{decimals}f" for _, decimals in columns) + "\n"
-    n_rows = len(columns[0][0])
+    row = ",".join(f"%.{decimals}f" for values, decimals in blocks for _ in range(values.shape[1])) + "\n"
+    n_rows = len(blocks[0][0])
     for first in range(0, n_rows, ROWS_PER_CHUNK):
-        last = min(first + ROWS_PER_CHUNK, n_rows)
-        fields, unsure = [], np.zeros(last - first, dtype=bool)
-        for j, (values, decimals) in enumerate(columns):
-            field, flagged = _fixed_decimals(values[first:last], decimals, "\n" if j == len(columns) - 1 else ",")
-            fields.append(field)
-            unsure |= flagged
-        table = np.hstack(fields)
+        chunk = [(values[first:first + ROWS_PER_CHUNK], decimals) for values, decimals in blocks]
+        rounded = [_rounded(values, decimals) for values, decimals in chunk]
+        # each block's field width: sign, integer digits (at least one), point, decimals, separator
+        widths = [max(len(str(int(units.max()))), decimals + 1) + 3 for (units, _), (_, decimals) in zip(rounded, chunk)]
+        template = b"".join((b" " * (w - decimals - 2) + b"." + b"0" * decimals + b",") * values.shape[1]
+                            for (values, decimals), w in zip(chunk, widths))[:-1] + b"\n"
+        table = np.empty((len(chunk[0][0]), len(template)), dtype=np.uint8)
+        table[:] = np.frombuffer(template, dtype=np.uint8)
+        start = 0
+        for (values, decimals), (units, _), width in zip(chunk, rounded, widths):
+            stop = start + width * values.shape[1]
+            _print_block(table[:, start:stop].reshape(len(table), values.shape[1], width), values, units, decimals)
+            start = stop
+        unsure = np.column_stack([flagged for _, flagged in rounded]).any(axis=1)
         text = table.tobytes().translate(None, b" ")
         if not unsure.any():
             yield text
             continue
-        # where each row ends in the text: its field widths less its blanks
+        # where each row ends in the text: the table's width less the row's blanks
         ends = np.cumsum(table.shape[1] - np.count_nonzero(table == _BLANK, axis=1)).tolist()
-        text, start = memoryview(text), 0
+        text, done = memoryview(text), 0
+        everything = np.column_stack([values for values, _ in chunk])
         for i in np.flatnonzero(unsure).tolist():
-            yield text[start:ends[i - 1] if i else 0]
-            yield (row % tuple(float(values[first + i]) for values, _ in columns)).encode("ascii")
-            start = ends[i]
-        yield text[start:]
+            yield text[done:ends[i - 1] if i else 0]
+            yield (row % tuple(everything[i].tolist())).encode("ascii")
+            done = ends[i]
+        yield text[done:]
 
 
 def format_leeds_csv(stream, recording) -> None:
