@@ -8,7 +8,8 @@ Run: ``python benchmarks/bench_demo_study.py [--before-src DIR] [--rounds R] [--
 Each measurement runs in a fresh Python process (imports excluded from the ``write_study``
 figures, included in the demo's wall time), the variants interleaved round by round, the
 machine's load average noted before each (it is shared: the minimum over the rounds is the cost,
-the rest is other people's load). The variants of ``write_study`` (the demo's study: 3 subjects,
+the rest is other people's load; the CPU seconds of the measured process, less sensitive to it,
+are noted beside). The variants of ``write_study`` (the demo's study: 3 subjects,
 angles 0, 20, 60 and 90 degrees, 6 trials, seed 0):
 
 - ``before``: the package at ``--before-src`` (e.g. ``/work/main/src`` before this work), as is;
@@ -49,15 +50,16 @@ import numpy as np
 import synergysim.simulation.study as study
 from synergysim.io.leeds_csv import write_leeds_csv
 
-spent = {"simulate": 0.0, "write": 0.0}
+spent = {"simulate": 0.0, "write": 0.0, "simulate_cpu": 0.0, "write_cpu": 0.0}
 
 def timed(name, function):
     def wrapper(*args, **kwargs):
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         try:
             return function(*args, **kwargs)
         finally:
             spent[name] += time.perf_counter() - start
+            spent[name + "_cpu"] += time.process_time() - cpu
     return wrapper
 
 writer = write_leeds_csv
@@ -67,14 +69,16 @@ if variant == "percent":
 study.simulate_recording = timed("simulate", study.simulate_recording)
 study.write_leeds_csv = timed("write", writer)
 out = Path(tempfile.mkdtemp(prefix="bench_demo_study_"))
-start = time.perf_counter()
+start, cpu = time.perf_counter(), time.process_time()
 study.write_study(out, **options)
-total = time.perf_counter() - start
+total, total_cpu = time.perf_counter() - start, time.process_time() - cpu
 digest = hashlib.sha256()
 for path in sorted(p for p in out.rglob("*") if p.is_file()):
     digest.update(path.relative_to(out).as_posix().encode() + b"\0" + hashlib.sha256(path.read_bytes()).digest())
     path.unlink()
 print(json.dumps({"write_study_s": total, "simulate_s": spent["simulate"], "write_s": spent["write"],
+                  "write_study_cpu_s": total_cpu, "simulate_cpu_s": spent["simulate_cpu"],
+                  "write_cpu_s": spent["write_cpu"],
                   "digest": digest.hexdigest()}))
 """
 
@@ -115,19 +119,23 @@ def _write_study(source: Path, variant: str) -> dict:
 
 def _demo(source: Path) -> dict:
     import hashlib
+    import resource
 
     env = {**os.environ, "PYTHONPATH": str(source)}
     with tempfile.TemporaryDirectory(prefix="bench_demo_") as folder:
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
         start = time.perf_counter()
         subprocess.run([sys.executable, "-m", "synergysim", "demo", "--out", folder], env=env, capture_output=True,
                        check=True)
         wall = time.perf_counter() - start
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
         digest = hashlib.sha256()
         study = Path(folder) / "study"
         for path in sorted(p for p in study.rglob("*") if p.is_file()):
             digest.update(path.relative_to(study).as_posix().encode() + b"\0"
                           + hashlib.sha256(path.read_bytes()).digest())
-    return {"wall_s": wall, "digest": digest.hexdigest()}
+    return {"wall_s": wall, "cpu_s": cpu, "digest": digest.hexdigest()}
 
 
 def main(argv=None) -> int:
@@ -146,7 +154,8 @@ def main(argv=None) -> int:
             result = _write_study(source, variant)
             runs[name].append({**result, "load_before": load})
             print(f"round {round_ + 1} {name:8s} write_study {result['write_study_s']:.2f} s (simulate "
-                  f"{result['simulate_s']:.2f}, write {result['write_s']:.2f}), load {load:.2f}", file=sys.stderr)
+                  f"{result['simulate_s']:.2f}, write {result['write_s']:.2f}; CPU {result['write_study_cpu_s']:.2f}), "
+                  f"load {load:.2f}", file=sys.stderr)
     digests = {run["digest"] for results in runs.values() for run in results}
     if len(digests) != 1:
         raise SystemExit(f"the variants wrote different studies: {digests}")
@@ -157,17 +166,20 @@ def main(argv=None) -> int:
             load = _load()
             result = _demo(source)
             demos.setdefault(name, []).append({**result, "load_before": load})
-            print(f"round {round_ + 1} {name:8s} demo {result['wall_s']:.2f} s, load {load:.2f}", file=sys.stderr)
+            print(f"round {round_ + 1} {name:8s} demo {result['wall_s']:.2f} s (CPU {result['cpu_s']:.2f}), "
+                  f"load {load:.2f}", file=sys.stderr)
     if len({run["digest"] for results in demos.values() for run in results}) > 1:
         raise SystemExit("the demos wrote different studies")
 
     def best(results, key):
         return min(run[key] for run in results)
 
-    summary = {name: {key: best(results, key) for key in ("write_study_s", "simulate_s", "write_s")}
+    summary = {name: {key: best(results, key) for key in ("write_study_s", "simulate_s", "write_s", "write_study_cpu_s",
+                                                          "simulate_cpu_s", "write_cpu_s")}
                for name, results in runs.items()}
     for name, results in demos.items():
         summary[name]["demo_wall_s"] = best(results, "wall_s")
+        summary[name]["demo_cpu_s"] = best(results, "cpu_s")
         summary[name]["demo_wall_median_s"] = statistics.median(run["wall_s"] for run in results)
     loads = [run["load_before"] for results in (*runs.values(), *demos.values()) for run in results]
     record = {
@@ -177,11 +189,12 @@ def main(argv=None) -> int:
         "same_bytes": True,
     }
     args.json.write_text(json.dumps(record, indent=1) + "\n")
-    print(f"| variant | write_study s | simulate s | write s | demo wall s (min) |")
+    print("| variant | write_study s (CPU s) | simulate s (CPU s) | write s (CPU s) | demo wall s (CPU s) |")
     print("|---|---|---|---|---|")
     for name, row in summary.items():
-        demo = f"{row['demo_wall_s']:.2f}" if "demo_wall_s" in row else "-"
-        print(f"| {name} | {row['write_study_s']:.2f} | {row['simulate_s']:.2f} | {row['write_s']:.2f} | {demo} |")
+        demo = f"{row['demo_wall_s']:.2f} ({row['demo_cpu_s']:.2f})" if "demo_wall_s" in row else "-"
+        print(f"| {name} | {row['write_study_s']:.2f} ({row['write_study_cpu_s']:.2f}) | {row['simulate_s']:.2f} "
+              f"({row['simulate_cpu_s']:.2f}) | {row['write_s']:.2f} ({row['write_cpu_s']:.2f}) | {demo} |")
     print(f"\nload average {min(loads):.2f}-{max(loads):.2f}; all variants wrote the same bytes")
     return 0
 
