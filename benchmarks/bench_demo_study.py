@@ -125,8 +125,10 @@ def _demo(source: Path) -> dict:
     with tempfile.TemporaryDirectory(prefix="bench_demo_") as folder:
         before = resource.getrusage(resource.RUSAGE_CHILDREN)
         start = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "synergysim", "demo", "--out", folder], env=env, capture_output=True,
-                       check=True)
+        done = subprocess.run([sys.executable, "-m", "synergysim", "demo", "--out", folder], env=env,
+                              capture_output=True, text=True)
+        if done.returncode:
+            raise SystemExit(f"the demo of {source} failed: {done.stderr.strip()[-2000:]}")
         wall = time.perf_counter() - start
         after = resource.getrusage(resource.RUSAGE_CHILDREN)
         cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
@@ -183,7 +185,8 @@ def main(argv=None) -> int:
         summary[name]["demo_wall_median_s"] = statistics.median(run["wall_s"] for run in results)
     loads = [run["load_before"] for results in (*runs.values(), *demos.values()) for run in results]
     record = {
-        "machine": {"python": platform.python_version(), "platform": platform.platform(), "cpus": os.cpu_count()},
+        "machine": {"python": platform.python_version(), "executable": sys.executable, "platform": platform.platform(),
+                    "cpus": os.cpu_count()},
         "study": DEMO_STUDY, "before_src": str(args.before_src) if args.before_src else None,
         "load_range": [min(loads), max(loads)], "summary": summary, "runs": runs, "demos": demos,
         "same_bytes": True,
