@@ -115,7 +115,8 @@ def read_leeds_csv(path, *, mapping=None, unit="V", unknown_channels="error", re
                                            label=role.label, notes=notes)
         aux[role.name] = make_aux(role.name, data, rate_hz, aux_unit)
     scale = volts_per_unit_option(unit)
-    emg = values[:, [r.index + 1 for r in kept]].T * scale
+    # one row per channel, each row contiguous (the EMG steps read a channel at a time)
+    emg = np.ascontiguousarray(values[:, [r.index + 1 for r in kept]].T) * scale
     if emg.size and max(emg.max(), -emg.min()) > MAX_EMG_V:  # only then look for the first column and line
         for role, row in zip(kept, emg):
             check_emg_volts(row, source=path, what=f"column {role.label!r}", line_of=lambda i: i + first_data_line)
