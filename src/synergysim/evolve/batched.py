@@ -251,39 +251,64 @@ def _offspring(X, loss, rngs, n_offspring, max_gene):
     """``n_offspring`` new, distinct patterns per trial: tournament, SBX, PM, repair, no duplicates."""
     k, population, n_channels = X.shape
     n_matings = math.ceil(n_offspring / 2)
-    kept = [np.empty((0, n_channels)) for _ in range(k)]
+    kept = np.empty((k, n_offspring, n_channels))
+    count = np.zeros(k, dtype=int)  # offspring kept so far per trial
+    slots = np.arange(n_offspring)
     active = np.arange(k)
     for _ in range(MAX_MATING_ROUNDS):
         subset = [rngs[i] for i in active]
         parents = _tournament(loss[active], subset, n_matings)
         rows = np.arange(active.size)[:, None]
-        first, second = X[active][rows, parents[..., 0]], X[active][rows, parents[..., 1]]
+        here = X[active]
+        first, second = here[rows, parents[..., 0]], here[rows, parents[..., 1]]
         children = _mutate(_sbx(first, second, subset), subset)
         if max_gene:
             children = rescale_max_gene(children)
-        for j, i in enumerate(active):
-            fresh = _drop_duplicates(children[j], np.vstack([X[i], kept[i]]))
-            kept[i] = np.vstack([kept[i], fresh[: n_offspring - kept[i].shape[0]]])
-        active = np.array([i for i in active if kept[i].shape[0] < n_offspring], dtype=int)
+        so_far = count[active]
+        existing = np.concatenate([here, kept[active]], axis=1)
+        valid = np.concatenate([np.ones((active.size, population), bool), slots[None, :] < so_far[:, None]], axis=1)
+        fresh = _fresh(children, existing, valid)
+        rank = np.cumsum(fresh, axis=1)  # 1 for a trial's first fresh candidate, 2 for its second, ...
+        take = fresh & (rank <= (n_offspring - so_far)[:, None])
+        trial, candidate = np.nonzero(take)
+        kept[active[trial], so_far[trial] + rank[trial, candidate] - 1] = children[trial, candidate]
+        count[active] = so_far + take.sum(axis=1)
+        active = active[count[active] < n_offspring]
         if not active.size:
             break
     for i in active:  # no distinct offspring within the rounds (a collapsed population): repeat parents
-        short = n_offspring - kept[i].shape[0]
-        kept[i] = np.vstack([kept[i], X[i][np.arange(short) % population]])
-    return np.stack(kept)
+        short = n_offspring - count[i]
+        kept[i, count[i]:] = X[i][np.arange(short) % population]
+    return kept
+
+
+def _fresh(candidates, existing, valid):
+    """Which ``candidates`` (trials, c, n) are equal to none of the ``existing`` rows (trials, e,
+    n) marked ``valid`` (trials, e) nor to an earlier candidate of their trial (rows compared by
+    their bytes, -0.0 made 0.0 first, so equal exactly as ``==`` is): (trials, c) booleans."""
+    fresh = np.ones(candidates.shape[:2], bool)
+    keys, known = _row_bytes(candidates), _row_bytes(existing)
+    for trial, (rows, old, ok) in enumerate(zip(keys, known, valid.tolist())):
+        seen = {key for key, use in zip(old, ok) if use}
+        for index, key in enumerate(rows):
+            if key in seen:
+                fresh[trial, index] = False
+            else:
+                seen.add(key)
+    return fresh
+
+
+def _row_bytes(rows):
+    """Each row of ``rows`` (trials, m, n) as bytes, -0.0 made 0.0: nested lists (trials, m)."""
+    rows = np.ascontiguousarray(rows + 0.0)
+    return rows.view(np.dtype((np.void, rows.dtype.itemsize * rows.shape[-1]))).reshape(rows.shape[:-1]).tolist()
 
 
 def _drop_duplicates(candidates, existing):
-    """Candidates equal to none of ``existing`` nor to an earlier candidate, in order (rows
-    compared by their bytes, -0.0 made 0.0 first, so equal exactly as ``==`` is)."""
-    seen = {row.tobytes() for row in existing + 0.0}
-    keep = []
-    for index, row in enumerate(candidates + 0.0):
-        key = row.tobytes()
-        if key not in seen:
-            seen.add(key)
-            keep.append(index)
-    return candidates[keep]
+    """Candidates (c, n) equal to none of ``existing`` (e, n) nor to an earlier candidate, in
+    order (:func:`_fresh` of one trial)."""
+    candidates, existing = np.asarray(candidates, dtype=float), np.asarray(existing, dtype=float)
+    return candidates[_fresh(candidates[None], existing[None], np.ones((1, existing.shape[0]), bool))[0]]
 
 
 def _tournament(loss, rngs, n_matings):
