@@ -434,11 +434,13 @@ class TorqueSurface:
                 least, most, arm_low, arm_high = (np.stack(v) for v in (low, high, arm_low, arm_high))
                 arm_low, arm_high = arm_low[:, None, :], arm_high[:, None, :]  # (n_blocks, 1, n_names)
                 # each muscle's torque bounds per (block, activation cell): with a force >= 0 the
-                # arm's sign picks the force's end; laid out (cell, muscle, block) for the gather
-                lower = np.where(arm_low < 0, arm_low * most, arm_low * least).transpose(1, 2, 0)
-                upper = np.where(arm_high < 0, arm_high * least, arm_high * most).transpose(1, 2, 0)
+                # arm's sign picks the force's end; one row per (muscle, cell), the lower bounds of
+                # the blocks then the upper ones, for one gather of a pattern's rows
+                lower = np.where(arm_low < 0, arm_low * most, arm_low * least).transpose(2, 1, 0)
+                upper = np.where(arm_high < 0, arm_high * least, arm_high * most).transpose(2, 1, 0)
                 largest = (np.maximum(np.abs(arm_low), np.abs(arm_high)) * most).max(axis=1).sum(axis=-1)
-                bounds = (np.ascontiguousarray(lower), np.ascontiguousarray(upper), 1e-9 * largest)
+                rows = np.concatenate([lower, upper], axis=-1).reshape(n_names * (n_levels - 1), -1)
+                bounds = (np.ascontiguousarray(rows), 1e-9 * largest)
             cache[key] = (cells, bounds)
         return cache[key]
 
@@ -502,7 +504,7 @@ class PatternTorques:
         level, self._fraction = surface._activation_cells(muscle_act)
         self._one_minus_fraction = 1 - self._fraction
         self._column = level * n_names + np.arange(n_names)  # flat index of (level, muscle) in an angle's table
-        self._level = level
+        self._bound_row = np.ascontiguousarray((level + np.arange(n_names) * (n_levels - 1)).T)  # (muscle, cell) rows
         self._grid = self._bounds = None
         if grid_deg is not None:
             self._grid, self._bounds = surface._grid_tables(grid_deg, self.block)
@@ -551,12 +553,10 @@ class PatternTorques:
         """
         if self._bounds is None:
             return None
-        lower, upper, slack = self._bounds  # (n_levels - 1, n_names, n_blocks) x2, (n_blocks,)
-        level = self._level[rows]  # (n_rows, n_names)
-        muscle = np.arange(level.shape[-1])
-        low = lower[level, muscle].sum(axis=1)  # (n_rows, n_blocks)
-        high = upper[level, muscle].sum(axis=1)
-        return low, high, np.broadcast_to(slack, low.shape)
+        table, slack = self._bounds  # (n_names * (n_levels - 1), 2 * n_blocks), (n_blocks,)
+        both = table.take(self._bound_row[:, rows], axis=0).sum(axis=0)  # (n_rows, 2 * n_blocks), summed over muscles
+        n_blocks = slack.size
+        return both[:, :n_blocks], both[:, n_blocks:], np.broadcast_to(slack, (both.shape[0], n_blocks))
 
 
 def _every_other(n: int) -> np.ndarray:
