@@ -514,6 +514,11 @@ class StaticRestingAngle:
             skip[pending] = self._certified_steps(bounds, pending, first, direction, sign, counter, steps_inside)
         ahead = steps_inside - skip
         pending = pending[ahead[pending] > 0]
+        # the net torque at each bracket's ends where the walk has it (NaN: not evaluated, the
+        # refinement evaluates it), and at the last angle each pattern was evaluated at (the start)
+        net_lo = np.full(n, np.nan)
+        net_hi = np.full(n, np.nan)
+        last_net = np.where(skip == 0, net_start, np.nan)
         done = 0
         # walk the grid lazily, one angle, then two, four, ... at a time (each angle evaluated once):
         # most patterns meet their zero within a few degrees of the start (or of the angles
@@ -529,17 +534,29 @@ class StaticRestingAngle:
             net = self._down(on_grid(at, pending, inside) + self._gravity_grid[at] - counter[pending][None, :])
             hit = inside & (net * sign[pending][None, :] <= 0)  # the net torque has turned against the motion
             found = hit.any(axis=0)
-            step = steps[np.argmax(hit, axis=0), np.arange(pending.size)]
+            at_hit = np.argmax(hit, axis=0)
+            columns = np.arange(pending.size)
+            step = steps[at_hit, columns]
             rows = pending[found]
             far = grid[first[rows] + direction[rows] * step[found]]
             previous = np.clip(first[rows] + direction[rows] * (step[found] - 1), 0, last)
             near = np.where(step[found] > 0, grid[previous], start[rows])
             bracket_lo[rows], bracket_hi[rows] = np.minimum(near, far), np.maximum(near, far)
+            # the net torque there: at the hit, and one step before it (in this round, or the
+            # last of the previous one, or the start; NaN where that angle was skipped)
+            h, c = at_hit[found], columns[found]
+            net_far = net[h, c]
+            net_near = np.where(h > 0, net[np.maximum(h - 1, 0), c], last_net[rows])
+            near_is_lo = near <= far
+            net_lo[rows] = np.where(near_is_lo, net_near, net_far)
+            net_hi[rows] = np.where(near_is_lo, net_far, net_near)
+            last_net[pending] = net[-1]
             done += size
             pending = pending[~found & (done < ahead[pending])]
         todo = np.flatnonzero(np.isfinite(bracket_lo))
         if todo.size:
-            resting[todo] = self._refine(muscle, todo, bracket_lo[todo].copy(), bracket_hi[todo].copy(), counter[todo])
+            resting[todo] = self._refine(muscle, todo, bracket_lo[todo], bracket_hi[todo], counter[todo],
+                                         f_lo=net_lo[todo], f_hi=net_hi[todo])
         return resting
 
     def _certified_steps(self, bounds, pending, first, direction, sign, counter, steps_inside):
@@ -580,36 +597,54 @@ class StaticRestingAngle:
     def _walk_chunks(self, n_grid):
         return tuple(self.walk_chunks) + (n_grid,)
 
-    def _refine(self, muscle, rows, lo, hi, counter):
+    def _refine(self, muscle, rows, lo, hi, counter, *, f_lo=None, f_hi=None):
         """Zeros of N in the brackets [lo, hi] of patterns ``rows`` by the Illinois method (regula
         falsi that halves the weight of a stale end), vectorised; only unconverged patterns are
-        evaluated. ``muscle`` as from :meth:`_muscle`, ``counter`` one value per bracket."""
+        evaluated. ``muscle`` as from :meth:`_muscle`, ``counter`` one value per bracket,
+        ``f_lo`` / ``f_hi`` N at the ends where known (NaN or None: evaluated here).
+
+        The brackets still open are kept packed (each step's arrays hold only those), so every
+        step is a few whole-array operations on them; each bracket's arithmetic is the same in
+        the same order whatever else is being refined."""
         counter = np.broadcast_to(np.asarray(counter, dtype=float), lo.shape)
-        f_lo = self._net(muscle, lo, rows, counter)
-        f_hi = self._net(muscle, hi, rows, counter)
+        f_lo = self._ends(muscle, lo, rows, counter, f_lo)
+        f_hi = self._ends(muscle, hi, rows, counter, f_hi)
         x = 0.5 * (lo + hi)
+        open_ = np.arange(lo.size)  # the brackets not converged, in order
+        a, b, fa, fb, r, c = lo, hi, f_lo, f_hi, np.asarray(rows), counter
         side = np.zeros(lo.size)  # -1: lo was kept last time, +1: hi was kept
-        todo = np.arange(lo.size)
+        tolerance = self.tolerance_deg
         for _ in range(60):
-            if todo.size == 0:
+            if open_.size == 0:
                 break
-            a, b, fa, fb = lo[todo], hi[todo], f_lo[todo], f_hi[todo]
             denominator = fb - fa
             with np.errstate(divide="ignore", invalid="ignore"):
                 guess = (a * fb - b * fa) / denominator
             guess = np.where(np.isfinite(guess) & (guess > a) & (guess < b), guess, 0.5 * (a + b))
-            f_guess = self._net(muscle, guess, rows[todo], counter[todo])
+            f_guess = self._net(muscle, guess, r, c)
             same_as_lo = np.sign(f_guess) == np.sign(fa)
             # move the end with the same sign as f(guess); halve the stale end's value (Illinois)
-            lo[todo] = np.where(same_as_lo, guess, a)
-            f_lo[todo] = np.where(same_as_lo, f_guess, np.where(side[todo] == -1, 0.5 * fa, fa))
-            hi[todo] = np.where(same_as_lo, b, guess)
-            f_hi[todo] = np.where(same_as_lo, np.where(side[todo] == 1, 0.5 * fb, fb), f_guess)
-            side[todo] = np.where(same_as_lo, 1, -1)
-            x[todo] = guess
-            converged = (np.abs(f_guess) < 1e-8) | (hi[todo] - lo[todo] < self.tolerance_deg)
-            todo = todo[~converged]
+            a, fa, b, fb = (np.where(same_as_lo, guess, a),
+                            np.where(same_as_lo, f_guess, np.where(side == -1, 0.5 * fa, fa)),
+                            np.where(same_as_lo, b, guess),
+                            np.where(same_as_lo, np.where(side == 1, 0.5 * fb, fb), f_guess))
+            side = np.where(same_as_lo, 1.0, -1.0)
+            x[open_] = guess
+            going = ~((np.abs(f_guess) < 1e-8) | (b - a < tolerance))
+            if not going.all():
+                open_, a, b, fa, fb, r, c, side = (v[going] for v in (open_, a, b, fa, fb, r, c, side))
         return x
+
+    def _ends(self, muscle, at, rows, counter, known):
+        """N at the bracket ends ``at`` of patterns ``rows``: ``known`` where it is a number, else
+        evaluated."""
+        if known is None:
+            return self._net(muscle, at, rows, counter)
+        values = np.array(known, dtype=float)
+        missing = np.flatnonzero(np.isnan(values))
+        if missing.size:
+            values[missing] = self._net(muscle, at[missing], np.asarray(rows)[missing], counter[missing])
+        return values
 
 
 class DynamicRestingAngle:
