@@ -454,17 +454,28 @@ class TorqueSurface:
 def _corners(table, corner):
     """The four corners of the (angle, level, muscle) ``table`` around the flat indices
     ``corner`` of the lower ones: (angle, level), (angle, level + 1), (angle + 1, level),
-    (angle + 1, level + 1); one take each."""
+    (angle + 1, level + 1); one take each (from the table seen from the corner's offset, so the
+    indices are not shifted)."""
     n_levels, n_names = table.shape[1:]
     flat = table.reshape(-1)
-    return (flat.take(corner), flat.take(corner + n_names), flat.take(corner + n_levels * n_names),
-            flat.take(corner + (n_levels + 1) * n_names))
+    return (flat.take(corner), flat[n_names:].take(corner), flat[n_levels * n_names:].take(corner),
+            flat[(n_levels + 1) * n_names:].take(corner))
 
 
 def _blend(one_minus_du, du, one_minus_dv, dv, f00, f01, f10, f11):
     """The bilinear blend of four corners: along the activation, then along the angle (the one
-    copy of the evaluator's interpolation: every path gives the same bits)."""
-    return one_minus_du * (one_minus_dv * f00 + dv * f01) + du * (one_minus_dv * f10 + dv * f11)
+    copy of the evaluator's interpolation: every path gives the same bits), i.e.
+    ``one_minus_du * (one_minus_dv * f00 + dv * f01) + du * (one_minus_dv * f10 + dv * f11)``,
+    computed in place in the corners' arrays (fresh from :func:`_corners`, of the result's shape;
+    they are overwritten)."""
+    low = np.multiply(one_minus_dv, f00, out=f00)
+    low += np.multiply(dv, f01, out=f01)
+    high = np.multiply(one_minus_dv, f10, out=f10)
+    high += np.multiply(dv, f11, out=f11)
+    low *= one_minus_du
+    high *= du
+    low += high
+    return low
 
 
 class PatternTorques:
@@ -521,7 +532,8 @@ class PatternTorques:
         corner = (i * (n_levels * n_names))[:, None] + self._column[rows]
         force = _blend(1 - du, du, self._one_minus_fraction[rows], self._fraction[rows],
                        *_corners(surface._force_table, corner))
-        return (surface._arm_at(i, du) * force).sum(axis=-1)
+        force *= surface._arm_at(i, du)
+        return np.add.reduce(force, axis=-1)
 
     def grid_torque(self, index, rows) -> np.ndarray:
         """Muscle torque (N·m) of pattern ``rows[j]`` at the grid angles ``grid_deg[index[:, j]]``.
@@ -534,9 +546,10 @@ class PatternTorques:
             raise InputError("grid_deg", "PatternTorques was made without grid_deg; grid_torque needs it")
         offset, one_minus_du, du, arms = self._grid
         corner = offset[index][..., None] + self._column[rows][None]
-        force = _blend(one_minus_du[index], du[index], self._one_minus_fraction[rows][None], self._fraction[rows][None],
-                       *_corners(self._surface._force_table, corner))
-        return (arms[index] * force).sum(axis=-1)
+        force = _blend(one_minus_du.take(index, axis=0), du.take(index, axis=0), self._one_minus_fraction[rows],
+                       self._fraction[rows], *_corners(self._surface._force_table, corner))
+        force *= arms.take(index, axis=0)
+        return np.add.reduce(force, axis=-1)
 
     def grid_bounds(self, rows):
         """Bounds of :meth:`grid_torque` over blocks of :attr:`block` consecutive grid angles
