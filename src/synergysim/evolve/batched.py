@@ -166,6 +166,10 @@ class _Batch:
         self.angle = np.array([t.angle_deg for t in targets], dtype=float)
         self.counter = np.array([t.counter_torque_nm for t in targets], dtype=float)
         self.torque = np.array([t.target_torque_nm for t in targets], dtype=float)
+        # a StaticRestingAngle of this torque function (its resting_angles not replaced) gives the
+        # muscle torque at the start angle with the resting angles
+        self._with_torque = (isinstance(resting, StaticRestingAngle) and resting.torque_function is torque_function
+                             and type(resting).resting_angles is StaticRestingAngle.resting_angles)
 
     def prepare(self, X):
         X = np.clip(np.asarray(X, dtype=float), 0.0, 1.0)
@@ -177,8 +181,13 @@ class _Batch:
         k, n, _ = A.shape
         flat = A.reshape(k * n, self.n_channels)
         angle = np.repeat(self.angle, n)
-        resting = np.asarray(self.resting.resting_angles(flat, start_angle_deg=angle, counter_torque_nm=np.repeat(self.counter, n)), dtype=float)
-        torque = np.asarray(self.torque_function.muscle_torque(angle, flat), dtype=float)
+        counter = np.repeat(self.counter, n)
+        if self._with_torque:  # the evaluator's muscle torque at the start angle: the trial's angle
+            resting, torque = self.resting.resting_angles_and_torque(flat, start_angle_deg=angle, counter_torque_nm=counter)
+        else:
+            resting = self.resting.resting_angles(flat, start_angle_deg=angle, counter_torque_nm=counter)
+            torque = self.torque_function.muscle_torque(angle, flat)
+        resting, torque = np.asarray(resting, dtype=float), np.asarray(torque, dtype=float)
         loss, fitness = paper_loss(resting, torque, target_angle_deg=angle, target_torque_nm=np.repeat(self.torque, n),
                                    tie_break=self.tie_break)
         return {"activations": A, "loss": loss.reshape(k, n), "fitness": fitness.reshape(k, n),

@@ -486,13 +486,21 @@ class StaticRestingAngle:
         evaluator's ``pattern_torques``) every pattern is carried to the muscles' tables once,
         for the walk and the refinement alike.
         """
+        return self.resting_angles_and_torque(activations, start_angle_deg=start_angle_deg,
+                                              counter_torque_nm=counter_torque_nm)[0]
+
+    def resting_angles_and_torque(self, activations, *, start_angle_deg, counter_torque_nm) -> tuple[np.ndarray, np.ndarray]:
+        """``(resting angles, muscle torque at the start)``: :meth:`resting_angles` and each
+        pattern's muscle torque (N·m) at its start angle, which the search takes anyway (the
+        torque function's ``muscle_torque`` there, the same bits)."""
         A = np.atleast_2d(np.asarray(activations, dtype=float))
         n = A.shape[0]
         lo, hi = self.angle_range_deg
         start = np.broadcast_to(np.asarray(start_angle_deg, dtype=float), (n,)).copy()
         counter = np.broadcast_to(np.asarray(counter_torque_nm, dtype=float), (n,)).copy()
         muscle, on_grid, bounds = self._muscle(A)
-        net_start = self._net(muscle, start, np.arange(n), counter)
+        start_torque = muscle(start, np.arange(n))
+        net_start = self._down(start_torque + np.asarray(self.torque_function.gravity_moment(start), dtype=float) - counter)
         grid = self._grid
         last = grid.size - 1
         extend, flex = net_start > 0, net_start < 0
@@ -557,7 +565,7 @@ class StaticRestingAngle:
         if todo.size:
             resting[todo] = self._refine(muscle, todo, bracket_lo[todo], bracket_hi[todo], counter[todo],
                                          f_lo=net_lo[todo], f_hi=net_hi[todo])
-        return resting
+        return resting, start_torque
 
     def _certified_steps(self, bounds, pending, first, direction, sign, counter, steps_inside):
         """Grid steps each pattern of ``pending`` can pass without evaluating: the steps, from
