@@ -325,12 +325,12 @@ def _tournament(loss, rngs, n_matings):
     k, population = loss.shape
     n_random = n_matings * 2 * 2
     n_perms = math.ceil(n_random / population)
-    picks, coins = [], []
-    for g in rngs:
-        picks.append(np.argsort(g.random((n_perms, population)), axis=1).ravel()[:n_random])
-        coins.append(g.random(n_matings * 2) < 0.5)
-    P = np.stack(picks).reshape(k, n_matings * 2, 2)
-    coin = np.stack(coins)
+    keys, coin = np.empty((k, n_perms, population)), np.empty((k, n_matings * 2))
+    for g, key, toss in zip(rngs, keys, coin):  # each trial's draws into its rows, in its own order
+        g.random(out=key)
+        g.random(out=toss)
+    P = np.argsort(keys, axis=-1).reshape(k, -1)[:, :n_random].reshape(k, n_matings * 2, 2)  # random permutations
+    coin = coin < 0.5
     rows = np.arange(k)[:, None]
     a, b = P[..., 0], P[..., 1]
     la, lb = loss[rows, a], loss[rows, b]
@@ -349,8 +349,11 @@ def _sbx_betaq(beta, u, eta):
 def _sbx(first, second, rngs):
     """Simulated binary crossover on [0, 1] genes (pymoo's SBX): children (k, 2 * m, n)."""
     k, m, n_var = first.shape
-    mating = np.stack([g.random(m) for g in rngs]) < CROSSOVER_PROBABILITY
-    draws = np.stack([g.random((3, m, n_var)) for g in rngs])  # gene crossed, spread, exchange
+    mating, draws = np.empty((k, m)), np.empty((k, 3, m, n_var))  # draws: gene crossed, spread, exchange
+    for g, mate, draw in zip(rngs, mating, draws):
+        g.random(out=mate)
+        g.random(out=draw)
+    mating = mating < CROSSOVER_PROBABILITY
     cross = (draws[:, 0] < CROSSOVER_GENE_PROBABILITY) & (np.abs(first - second) > 1e-14) & mating[..., None]
     u = draws[:, 1]
     smaller = first < second
@@ -370,8 +373,11 @@ def _sbx(first, second, rngs):
 def _mutate(X, rngs):
     """Polynomial mutation on [0, 1] genes (pymoo's PM)."""
     k, n, n_var = X.shape
-    draws = np.stack([g.random((2, n, n_var)) for g in rngs])  # gene mutated, spread
-    individual = np.stack([g.random(n) for g in rngs]) <= MUTATION_PROBABILITY
+    draws, individual = np.empty((k, 2, n, n_var)), np.empty((k, n))  # draws: gene mutated, spread
+    for g, draw, one in zip(rngs, draws, individual):
+        g.random(out=draw)
+        g.random(out=one)
+    individual = individual <= MUTATION_PROBABILITY
     mutate = (draws[:, 0] < mutation_gene_probability(n_var)) & individual[..., None]
     u = draws[:, 1]
     power = 1.0 / (MUTATION_ETA + 1.0)
