@@ -22,7 +22,13 @@ Workloads
   recordings), in a process that has imported what a study's process imports (threadpoolctl
   scans the loaded libraries).
 
-Run: ``python benchmarks/bench_fitness.py [--rounds 3] [--repeats 5] [--baseline REV] [--json PATH]``.
+With ``--tasks resting,ga`` only those workloads run (the GA's own step against main:
+``--baseline d77431b --tasks resting,ga --json benchmarks/bench_fitness_ga.json``); the GA
+workload then also reports its time per recording (trial group) and, from one more process of
+*after*, where that time goes (each function's inclusive time in the GA, through wrappers that
+time every call: ``shares``).
+
+Run: ``python benchmarks/bench_fitness.py [--rounds 3] [--repeats 5] [--baseline REV] [--tasks LIST] [--json PATH]``.
 Prints Markdown for benchmarks/README.md and writes ``bench_fitness.json`` beside this script.
 """
 
@@ -173,8 +179,55 @@ def worker_locate(data: Path, repeats: int):
             "recordings": len(recordings)}
 
 
+def worker_shares(data: Path, repeats: int):
+    """Where the batched GA's time goes: inclusive time of its parts (best of ``repeats`` runs
+    of the 4 recordings), through wrappers timing every call (their own cost is in the total)."""
+    import numpy as np  # noqa: F401
+
+    from synergysim.evolve import batched
+    from synergysim.evolve.objective import StaticRestingAngle
+    from synergysim.protocol.fast import PatternTorques
+
+    knee = _knee()
+    groups = _targets(knee)
+    spent: dict[str, float] = {}
+
+    def timed(owner, name, label):
+        inner = getattr(owner, name)
+
+        def call(*args, **kwargs):
+            started = time.perf_counter()
+            try:
+                return inner(*args, **kwargs)
+            finally:
+                spent[label] = spent.get(label, 0.0) + time.perf_counter() - started
+        setattr(owner, name, call)
+
+    parts = [(batched._Batch, "evaluate", "evaluation (resting angles, torque, loss)"),
+             (StaticRestingAngle, "_certified_steps", "  bounds: grid angles passed without evaluating"),
+             (PatternTorques, "grid_torque", "  walk: torques on the grid"),
+             (StaticRestingAngle, "_refine", "  refinement (Illinois) in the brackets"),
+             (PatternTorques, "muscle_torque", "    its torques"),
+             (batched, "_offspring", "offspring (tournament, SBX, PM, repair, duplicates)"),
+             (batched, "_fresh", "  duplicates")]
+    for owner, name, label in parts:
+        timed(owner, name, label)
+    best: dict[str, float] = {}
+    for _ in range(repeats):
+        spent.clear()
+        started = time.perf_counter()
+        for group in groups:
+            batched.evolve_trials_batched(knee, group, seeds=list(range(1, len(group) + 1)))
+        spent["total"] = time.perf_counter() - started
+        for label, value in spent.items():
+            best[label] = min(best.get(label, float("inf")), value)
+    order = ["total"] + [label for _, _, label in parts]
+    return {label: {"ms_per_recording": 1000 * best[label] / len(groups), "share": best[label] / best["total"]}
+            for label in order if label in best}
+
+
 WORKERS = {"capture": worker_capture, "resting": worker_resting, "resting_whole_grid": None, "ga": worker_ga,
-           "locate": worker_locate}
+           "locate": worker_locate, "shares": worker_shares}
 
 
 # ----------------------------------------------------------------------------- the driver
@@ -200,6 +253,7 @@ def main(argv=None) -> dict:
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--baseline", default="70aa8c3")
     parser.add_argument("--json", type=Path, default=HERE / "bench_fitness.json")
+    parser.add_argument("--tasks", default="resting,ga,locate", help="comma-separated subset of resting, ga, locate")
     parser.add_argument("--worker")
     parser.add_argument("--data", type=Path)
     args = parser.parse_args(argv)
@@ -213,53 +267,72 @@ def main(argv=None) -> dict:
         print(json.dumps(result))
         return result
 
+    tasks = [t for t in ("resting", "ga", "locate") if t in args.tasks.split(",")]
+    if not tasks or set(args.tasks.split(",")) - set(tasks):
+        parser.error(f"--tasks: expected a comma-separated subset of resting, ga, locate, got {args.tasks!r}")
     new_src = REPO / "src"
     with tempfile.TemporaryDirectory(prefix="bench_fitness_") as tmp:
         tmp = Path(tmp)
         old_src = _baseline_tree(args.baseline, tmp)
         data = tmp / "data"
         data.mkdir()
-        subprocess.run([sys.executable, "-m", "synergysim", "demo", "--out", str(data / "demo"), "--generate-only", "-q"],
-                       env={**os.environ, "PYTHONPATH": str(new_src)}, check=True, capture_output=True)
+        if "locate" in tasks:
+            subprocess.run([sys.executable, "-m", "synergysim", "demo", "--out", str(data / "demo"), "--generate-only", "-q"],
+                           env={**os.environ, "PYTHONPATH": str(new_src)}, check=True, capture_output=True)
         captured = _subprocess(new_src, "capture", data, 1)
         rounds = []
         for _ in range(args.rounds):  # before and after alternating
             row = {}
-            for task in ("resting", "ga", "locate"):
+            for task in tasks:
                 row[f"{task}_before"] = _subprocess(old_src, task, data, args.repeats)
                 row[f"{task}_after"] = _subprocess(new_src, task, data, args.repeats)
-            row["resting_whole_grid_after"] = _subprocess(new_src, "resting_whole_grid", data, args.repeats)
+            if "resting" in tasks:
+                row["resting_whole_grid_after"] = _subprocess(new_src, "resting_whole_grid", data, args.repeats)
             rounds.append(row)
             print(json.dumps({k: round(v["cpu_s"], 3) for k, v in row.items()}), file=sys.stderr)
+        shares = _subprocess(new_src, "shares", data, args.repeats) if "ga" in tasks else None
 
     def median(key, field="cpu_s"):
         return statistics.median(r[key][field] for r in rounds)
 
     summary = {}
-    for task in ("resting", "ga", "locate"):
+    for task in tasks:
         same = all(r[f"{task}_before"]["hash"] == r[f"{task}_after"]["hash"] for r in rounds)
         ratios = [r[f"{task}_after"]["cpu_s"] / r[f"{task}_before"]["cpu_s"] for r in rounds]
         summary[task] = {"before_cpu_s": median(f"{task}_before"), "after_cpu_s": median(f"{task}_after"),
                          "before_wall_s": median(f"{task}_before", "wall_s"), "after_wall_s": median(f"{task}_after", "wall_s"),
                          "ratio_after_before": statistics.median(ratios), "ratios": ratios, "identical_results": same}
-    summary["resting"]["whole_grid_cpu_s"] = median("resting_whole_grid_after")
-    summary["resting"]["whole_grid_identical"] = all(r["resting_whole_grid_after"]["hash"] == r["resting_after"]["hash"]
-                                                     for r in rounds)
-    summary["locate"]["before_per_recording_ms"] = median("locate_before", "per_recording_ms")
-    summary["locate"]["after_per_recording_ms"] = median("locate_after", "per_recording_ms")
-    result = {"baseline": args.baseline, "rounds": args.rounds, "repeats": args.repeats, "captured": captured,
+    if "resting" in tasks:
+        summary["resting"]["whole_grid_cpu_s"] = median("resting_whole_grid_after")
+        summary["resting"]["whole_grid_identical"] = all(r["resting_whole_grid_after"]["hash"] == r["resting_after"]["hash"]
+                                                         for r in rounds)
+    if "ga" in tasks:
+        n_groups = rounds[0]["ga_after"]["recordings"]
+        summary["ga"]["before_ms_per_recording"] = 1000 * summary["ga"]["before_cpu_s"] / n_groups
+        summary["ga"]["after_ms_per_recording"] = 1000 * summary["ga"]["after_cpu_s"] / n_groups
+        summary["ga"]["shares_after"] = shares
+    if "locate" in tasks:
+        summary["locate"]["before_per_recording_ms"] = median("locate_before", "per_recording_ms")
+        summary["locate"]["after_per_recording_ms"] = median("locate_after", "per_recording_ms")
+    result = {"baseline": args.baseline, "tasks": tasks, "rounds": args.rounds, "repeats": args.repeats, "captured": captured,
               "python": platform.python_version(), "machine": platform.machine(), "cpus": os.cpu_count(),
               "load_average": os.getloadavg(), "summary": summary, "per_round": rounds}
     args.json.write_text(json.dumps(result, indent=1) + "\n")
     s = summary
-    print(f"| workload | before (CPU s) | after (CPU s) | after / before | same results |\n|---|---|---|---|---|")
-    for task, label in (("resting", f"resting-angle search ({captured['calls']} calls, {captured['patterns']} patterns)"),
-                        ("ga", "batched GA, 4 recordings x 6 trials"),
-                        ("locate", f"activity location, {rounds[0]['locate_after']['recordings']} recordings")):
-        print(f"| {label} | {s[task]['before_cpu_s']:.3f} | {s[task]['after_cpu_s']:.3f} | "
+    labels = {"resting": f"resting-angle search ({captured['calls']} calls, {captured['patterns']} patterns)",
+              "ga": "batched GA, 4 recordings x 6 trials",
+              "locate": "activity location" + (f", {rounds[0]['locate_after']['recordings']} recordings" if "locate" in tasks else "")}
+    print("| workload | before (CPU s) | after (CPU s) | after / before | same results |\n|---|---|---|---|---|")
+    for task in tasks:
+        print(f"| {labels[task]} | {s[task]['before_cpu_s']:.3f} | {s[task]['after_cpu_s']:.3f} | "
               f"{s[task]['ratio_after_before']:.2f} | {s[task]['identical_results']} |")
-    print(f"\nwhole grid in one evaluation: {s['resting']['whole_grid_cpu_s']:.3f} CPU s "
-          f"(same angles: {s['resting']['whole_grid_identical']})")
+    if "resting" in tasks:
+        print(f"\nwhole grid in one evaluation: {s['resting']['whole_grid_cpu_s']:.3f} CPU s "
+              f"(same angles: {s['resting']['whole_grid_identical']})")
+    if "ga" in tasks:
+        print(f"\nGA per recording: {s['ga']['before_ms_per_recording']:.1f} -> {s['ga']['after_ms_per_recording']:.1f} ms CPU")
+        for label, value in shares.items():
+            print(f"  {label:55s} {value['ms_per_recording']:6.1f} ms  {100 * value['share']:5.1f} %")
     return result
 
 

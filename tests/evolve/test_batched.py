@@ -218,3 +218,32 @@ def test_duplicate_elimination_keeps_the_first_new_rows_in_order():
     assert _drop_duplicates(candidates[:0], existing).shape == (0, 2)
     np.testing.assert_array_equal(_drop_duplicates(candidates, existing[:0]),
                                   [[0.5, 0.5], [0.2, 0.3], [-0.0, 1.0], [0.3, 0.2]])
+
+
+def test_duplicates_are_found_per_trial_against_the_valid_rows_only():
+    # the batched check of all trials at once: trial 0's third candidate repeats a parent, its
+    # fourth an earlier candidate; trial 1's first equals a row marked not valid (a free slot of
+    # the offspring array) and is kept, its second equals a valid kept offspring (-0.0 == 0.0)
+    from synergysim.evolve.batched import _fresh
+
+    existing = np.array([[[0.1, 0.2], [0.3, 0.4], [9.0, 9.0]],
+                         [[0.5, 0.6], [0.0, 0.7], [0.8, 0.9]]])
+    valid = np.array([[True, True, False], [True, True, False]])
+    candidates = np.array([[[0.2, 0.2], [0.4, 0.4], [0.3, 0.4], [0.2, 0.2]],
+                           [[0.8, 0.9], [-0.0, 0.7], [0.8, 0.9], [0.1, 0.1]]])
+    np.testing.assert_array_equal(_fresh(candidates, existing, valid),
+                                  [[True, True, False, False], [True, False, False, True]])
+
+
+def test_the_search_gives_the_muscle_torque_at_the_start_bit_for_bit(opensim_knee):
+    # what the batched GA takes instead of calling muscle_torque again: the torque function's own
+    # numbers at each pattern's start angle, and the same resting angles as resting_angles
+    resting = StaticRestingAngle(opensim_knee)
+    rng = np.random.default_rng(7)
+    A = rng.random((120, 7))
+    start = rng.choice([0.0, 20.0, 60.0, 90.0], 120)
+    counter = rng.uniform(-20.0, 150.0, 120)
+    angles, torque = resting.resting_angles_and_torque(A, start_angle_deg=start, counter_torque_nm=counter)
+    np.testing.assert_array_equal(torque, opensim_knee.muscle_torque(start, A))
+    np.testing.assert_array_equal(angles, resting.resting_angles(A, start_angle_deg=start, counter_torque_nm=counter))
+    assert np.ptp(angles) > 10.0  # the patterns come to rest at different angles
