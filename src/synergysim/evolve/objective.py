@@ -538,7 +538,7 @@ class StaticRestingAngle:
             steps = skip[pending][None, :] + np.arange(done, done + size)[:, None]  # (c, m) steps from the start
             index = first[pending][None, :] + direction[pending][None, :] * steps
             inside = (index >= 0) & (index <= last)
-            at = np.clip(index, 0, last)  # steps beyond the range's ends are evaluated at it and ignored
+            at = np.minimum(np.maximum(index, 0), last)  # steps beyond the range's ends: evaluated at it, ignored
             net = self._down(on_grid(at, pending, inside) + self._gravity_grid[at] - counter[pending][None, :])
             hit = inside & (net * sign[pending][None, :] <= 0)  # the net torque has turned against the motion
             found = hit.any(axis=0)
@@ -547,7 +547,7 @@ class StaticRestingAngle:
             step = steps[at_hit, columns]
             rows = pending[found]
             far = grid[first[rows] + direction[rows] * step[found]]
-            previous = np.clip(first[rows] + direction[rows] * (step[found] - 1), 0, last)
+            previous = np.minimum(np.maximum(first[rows] + direction[rows] * (step[found] - 1), 0), last)
             near = np.where(step[found] > 0, grid[previous], start[rows])
             bracket_lo[rows], bracket_hi[rows] = np.minimum(near, far), np.maximum(near, far)
             # the net torque there: at the hit, and one step before it (in this round, or the

@@ -269,7 +269,9 @@ class TorqueSurface:
         """The angle half of the table interpolation: each angle's grid cell ``i`` (its lower
         grid angle) and its fraction ``du`` (..., 1) of the way to the next."""
         step = self.angles_deg[1] - self.angles_deg[0]
-        u = np.clip((angle - self.angles_deg[0]) / step, 0.0, len(self.angles_deg) - 1.000001)
+        # clipped by maximum and minimum (np.clip's values here: the angles are inside the range,
+        # never -0.0 from the subtraction; np.clip costs more per call)
+        u = np.minimum(np.maximum((angle - self.angles_deg[0]) / step, 0.0), len(self.angles_deg) - 1.000001)
         i = u.astype(int)
         return i, (u - i)[..., None]
 
