@@ -152,6 +152,12 @@ def test_grid_bounds_hold_the_torque_at_every_angle_of_their_block(surface):
     # a shuffled subset gets its own rows' bounds
     chosen = rng.choice(80, 20, replace=False)
     np.testing.assert_array_equal(curves.grid_bounds(chosen)[0], low[chosen])
+    # one block per pattern (the search tries each pattern's first block alone): the same bounds
+    blocks = rng.integers(0, low.shape[1], 20)
+    one_low, one_high, one_slack = curves.block_bounds(chosen, blocks)
+    np.testing.assert_allclose(one_low, low[chosen, blocks], rtol=1e-14, atol=1e-12)
+    np.testing.assert_allclose(one_high, high[chosen, blocks], rtol=1e-14, atol=1e-12)
+    np.testing.assert_array_equal(one_slack, slack[chosen, blocks])
 
 
 def _model_variants():

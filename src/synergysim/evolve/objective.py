@@ -397,8 +397,10 @@ class StaticRestingAngle:
         """``(muscle, on_grid, bounds)`` for patterns ``A``: ``muscle(angle_deg (N,), rows (N,))``
         the muscle torque of patterns ``A[rows]`` at the angles; ``on_grid(index (c, m), rows
         (m,), inside)`` that of pattern ``rows[j]`` at the grid angles ``index[:, j]`` (where
-        ``inside``, 0 elsewhere, or anything: ignored there); ``bounds(rows)`` the evaluator's
-        bounds of the torque over blocks of grid angles and the block size, or None.
+        ``inside``, 0 elsewhere, or anything: ignored there); ``bounds`` the evaluator's bounds
+        of the torque over blocks of grid angles, ``(of_rows, at_blocks, block)``: ``of_rows(rows)``
+        those of every block, ``at_blocks(rows, blocks)`` those of one block per pattern (None
+        when the evaluator has no such call) and the block size; or None.
 
         Through the torque function's per-pattern evaluator when it has one
         (``pattern_torques(A, grid_deg=grid)``, e.g. the fast evaluator's: each pattern carried
@@ -411,7 +413,7 @@ class StaticRestingAngle:
             has_bounds = callable(getattr(curves, "grid_bounds", None))
             return ((lambda angle, rows: np.asarray(curves.muscle_torque(angle, rows), dtype=float)),
                     (lambda index, rows, inside: np.asarray(curves.grid_torque(index, rows), dtype=float)),
-                    (lambda rows: (curves.grid_bounds(rows), curves.block)) if has_bounds else None)
+                    (curves.grid_bounds, getattr(curves, "block_bounds", None), curves.block) if has_bounds else None)
 
         def muscle(angle, rows):
             return np.asarray(self.torque_function.muscle_torque(angle, A[rows]), dtype=float)
@@ -573,21 +575,43 @@ class StaticRestingAngle:
         per-pattern evaluator's ``grid_bounds``), of the gravity moment (its values on the grid)
         and the counter torque show the net torque keeps driving the motion by more than the
         rounding of its evaluation; up to the first block without that proof (all its
-        ``steps_inside`` if there is none)."""
-        found, block = bounds(pending)
-        if found is None:
-            return np.zeros(pending.size, dtype=int)
-        low, high, slack = found  # (m, n_blocks)
+        ``steps_inside`` if there is none).
+
+        Where the evaluator gives the bounds of one block per pattern (``block_bounds``), the
+        block of each pattern's first grid angle is tried first: a pattern without the proof
+        there passes nothing (most of a GA's patterns, which start near a balance), and only the
+        others' bounds are taken over every block."""
+        of_rows, at_blocks, block = bounds
         n_grid = self._grid.size
         starts = np.arange(0, n_grid, block)
         g_low = np.minimum.reduceat(self._gravity_grid, starts)
         g_high = np.maximum.reduceat(self._gravity_grid, starts)
-        c = counter[pending][:, None]
-        margin = slack + 1e-9 * (np.maximum(np.abs(g_low), np.abs(g_high))[None, :] + np.abs(c))
         # the motion goes on while sign * N > 0; N is the torque's sign that drives the angle down
-        drives = sign[pending] * (-1.0 if self._negate else 1.0)
-        keeps_moving = np.where(drives[:, None] > 0, low + g_low - c > margin, high + g_high - c < -margin)
-        f, d = first[pending], direction[pending]
+        drives = sign * (-1.0 if self._negate else 1.0)
+        skip = np.zeros(pending.size, dtype=int)
+        if at_blocks is not None:
+            here = first[pending] // block
+            found = at_blocks(pending, here)
+            if found is None:
+                return skip
+            low, high, slack = found  # (m,)
+            c = counter[pending]
+            margin = slack + 1e-9 * (np.maximum(np.abs(g_low[here]), np.abs(g_high[here])) + np.abs(c))
+            keeps_moving = np.where(drives[pending] > 0, low + g_low[here] - c > margin, high + g_high[here] - c < -margin)
+            if not keeps_moving.any():
+                return skip
+            chosen = np.flatnonzero(keeps_moving)
+        else:
+            chosen = np.arange(pending.size)
+        rows = pending[chosen]
+        found = of_rows(rows)
+        if found is None:
+            return skip
+        low, high, slack = found  # (m, n_blocks)
+        c = counter[rows][:, None]
+        margin = slack + 1e-9 * (np.maximum(np.abs(g_low), np.abs(g_high))[None, :] + np.abs(c))
+        keeps_moving = np.where(drives[rows][:, None] > 0, low + g_low - c > margin, high + g_high - c < -margin)
+        f, d = first[rows], direction[rows]
         here = f // block
         blocks = np.arange(starts.size)[None, :]
         ahead = np.where(d[:, None] > 0, blocks >= here[:, None], blocks <= here[:, None])
@@ -596,7 +620,8 @@ class StaticRestingAngle:
         highest = starts.size - 1 - np.argmax(stops[:, ::-1], axis=1)  # ... and going down
         up = np.maximum(0, lowest * block - f)
         down = np.maximum(0, f - (np.minimum((highest + 1) * block, n_grid) - 1))
-        return np.where(stops.any(axis=1), np.where(d > 0, up, down), steps_inside[pending])
+        skip[chosen] = np.where(stops.any(axis=1), np.where(d > 0, up, down), steps_inside[rows])
+        return skip
 
     #: grid angles walked per round in :meth:`resting_angles` (a last round takes the rest; ``()``:
     #: the whole grid in one evaluation, measured slower in ``benchmarks/bench_fitness.py``)

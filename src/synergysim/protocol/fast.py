@@ -573,6 +573,18 @@ class PatternTorques:
         n_blocks = slack.size
         return both[:, :n_blocks], both[:, n_blocks:], np.broadcast_to(slack, (both.shape[0], n_blocks))
 
+    def block_bounds(self, rows, blocks):
+        """:meth:`grid_bounds` of pattern ``rows[j]`` in block ``blocks[j]`` only: ``(low, high,
+        slack)``, each (n_rows,) (the same bounds, summed over the muscles in the same order), or None."""
+        if self._bounds is None:
+            return None
+        table, slack = self._bounds
+        cells = self._bound_row[:, rows]  # (n_names, n_rows)
+        blocks = np.asarray(blocks)
+        low = table[cells, blocks].sum(axis=0)
+        high = table[cells, blocks + slack.size].sum(axis=0)
+        return low, high, slack[blocks]
+
 
 def _every_other(n: int) -> np.ndarray:
     """Indices 0, 2, 4, ... of a grid of ``n`` points, always ending with its last point."""
