@@ -170,25 +170,27 @@ class _Batch:
         # muscle torque at the start angle with the resting angles
         self._with_torque = (isinstance(resting, StaticRestingAngle) and resting.torque_function is torque_function
                              and type(resting).resting_angles is StaticRestingAngle.resting_angles)
-
-    def prepare(self, X):
-        X = np.clip(np.asarray(X, dtype=float), 0.0, 1.0)
-        return rescale_max_gene(X) if self.max_gene else X
+        self._repeated = None  # each trial's angle, counter torque and target torque, once per pattern
 
     def evaluate(self, X):
-        """Loss, fitness, resting angle and torque of patterns X (trials, m, n), one batched call."""
-        A = self.prepare(X)
+        """Loss, fitness, resting angle and torque of patterns X (trials, m, n), one batched call.
+
+        X as the GA makes them: in [0, 1] and, with ``max_gene``, rescaled so each pattern's
+        largest gene is 1 (:class:`RestingAngleObjective.prepare` would return them unchanged:
+        clipping changes nothing, and a pattern whose largest gene is 1 is divided by 1)."""
+        A = np.asarray(X, dtype=float)
         k, n, _ = A.shape
         flat = A.reshape(k * n, self.n_channels)
-        angle = np.repeat(self.angle, n)
-        counter = np.repeat(self.counter, n)
+        if self._repeated is None or self._repeated[0].size != k * n:
+            self._repeated = tuple(np.repeat(v, n) for v in (self.angle, self.counter, self.torque))
+        angle, counter, target_torque = self._repeated
         if self._with_torque:  # the evaluator's muscle torque at the start angle: the trial's angle
             resting, torque = self.resting.resting_angles_and_torque(flat, start_angle_deg=angle, counter_torque_nm=counter)
         else:
             resting = self.resting.resting_angles(flat, start_angle_deg=angle, counter_torque_nm=counter)
             torque = self.torque_function.muscle_torque(angle, flat)
         resting, torque = np.asarray(resting, dtype=float), np.asarray(torque, dtype=float)
-        loss, fitness = paper_loss(resting, torque, target_angle_deg=angle, target_torque_nm=np.repeat(self.torque, n),
+        loss, fitness = paper_loss(resting, torque, target_angle_deg=angle, target_torque_nm=target_torque,
                                    tie_break=self.tie_break)
         return {"activations": A, "loss": loss.reshape(k, n), "fitness": fitness.reshape(k, n),
                 "resting_angle_deg": resting.reshape(k, n), "knee_torque_nm": torque.reshape(k, n)}
