@@ -180,8 +180,8 @@ def worker_locate(data: Path, repeats: int):
 
 
 def worker_shares(data: Path, repeats: int):
-    """Where the batched GA's time goes: inclusive time of its parts (best of ``repeats`` runs
-    of the 4 recordings), through wrappers timing every call (their own cost is in the total)."""
+    """Where the batched GA's time goes: inclusive CPU time of its parts (best of ``repeats``
+    runs of the 4 recordings), through wrappers timing every call (their own cost is in the total)."""
     import numpy as np  # noqa: F401
 
     from synergysim.evolve import batched
@@ -196,11 +196,11 @@ def worker_shares(data: Path, repeats: int):
         inner = getattr(owner, name)
 
         def call(*args, **kwargs):
-            started = time.perf_counter()
+            started = time.process_time()
             try:
                 return inner(*args, **kwargs)
             finally:
-                spent[label] = spent.get(label, 0.0) + time.perf_counter() - started
+                spent[label] = spent.get(label, 0.0) + time.process_time() - started
         setattr(owner, name, call)
 
     parts = [(batched._Batch, "evaluate", "evaluation (resting angles, torque, loss)"),
@@ -215,10 +215,10 @@ def worker_shares(data: Path, repeats: int):
     best: dict[str, float] = {}
     for _ in range(repeats):
         spent.clear()
-        started = time.perf_counter()
+        started = time.process_time()
         for group in groups:
             batched.evolve_trials_batched(knee, group, seeds=list(range(1, len(group) + 1)))
-        spent["total"] = time.perf_counter() - started
+        spent["total"] = time.process_time() - started
         for label, value in spent.items():
             best[label] = min(best.get(label, float("inf")), value)
     order = ["total"] + [label for _, _, label in parts]
