@@ -172,13 +172,17 @@ class _Batch:
                              and type(resting).resting_angles is StaticRestingAngle.resting_angles)
         self._repeated = None  # each trial's angle, counter torque and target torque, once per pattern
 
-    def evaluate(self, X):
+    def prepare(self, X):
+        X = np.clip(np.asarray(X, dtype=float), 0.0, 1.0)
+        return rescale_max_gene(X) if self.max_gene else X
+
+    def evaluate(self, X, *, prepared: bool = False):
         """Loss, fitness, resting angle and torque of patterns X (trials, m, n), one batched call.
 
-        X as the GA makes them: in [0, 1] and, with ``max_gene``, rescaled so each pattern's
-        largest gene is 1 (:class:`RestingAngleObjective.prepare` would return them unchanged:
-        clipping changes nothing, and a pattern whose largest gene is 1 is divided by 1)."""
-        A = np.asarray(X, dtype=float)
+        ``prepared``: X as the GA makes them, in [0, 1] and, with ``max_gene``, rescaled so each
+        pattern's largest gene is 1; :meth:`prepare` would return them unchanged (clipping
+        changes nothing, and a pattern whose largest gene is 1 is divided by 1), so it is skipped."""
+        A = np.asarray(X, dtype=float) if prepared else self.prepare(X)
         k, n, _ = A.shape
         flat = A.reshape(k * n, self.n_channels)
         if self._repeated is None or self._repeated[0].size != k * n:
@@ -200,14 +204,14 @@ class _Batch:
         X = np.stack([g.random((population, self.n_channels)) for g in rngs])
         if self.max_gene:
             X = rescale_max_gene(X)
-        values = self.evaluate(X)
+        values = self.evaluate(X, prepared=True)
         n_eval = population
         histories = [[] for _ in range(k)]
         self._record(histories, values, 1, n_eval)
         rows = np.arange(k)[:, None]
         for generation in range(2, generations + 1):
             offspring = _offspring(X, values["loss"], rngs, population, self.max_gene)
-            new = self.evaluate(offspring)
+            new = self.evaluate(offspring, prepared=True)
             n_eval += population
             merged = {key: np.concatenate([values[key], new[key]], axis=1) for key in values}
             merged_X = np.concatenate([X, offspring], axis=1)
