@@ -166,20 +166,35 @@ class _Batch:
         self.angle = np.array([t.angle_deg for t in targets], dtype=float)
         self.counter = np.array([t.counter_torque_nm for t in targets], dtype=float)
         self.torque = np.array([t.target_torque_nm for t in targets], dtype=float)
+        # a StaticRestingAngle of this torque function (its resting_angles not replaced) gives the
+        # muscle torque at the start angle with the resting angles
+        self._with_torque = (isinstance(resting, StaticRestingAngle) and resting.torque_function is torque_function
+                             and type(resting).resting_angles is StaticRestingAngle.resting_angles)
+        self._repeated = None  # each trial's angle, counter torque and target torque, once per pattern
 
     def prepare(self, X):
         X = np.clip(np.asarray(X, dtype=float), 0.0, 1.0)
         return rescale_max_gene(X) if self.max_gene else X
 
-    def evaluate(self, X):
-        """Loss, fitness, resting angle and torque of patterns X (trials, m, n), one batched call."""
-        A = self.prepare(X)
+    def evaluate(self, X, *, prepared: bool = False):
+        """Loss, fitness, resting angle and torque of patterns X (trials, m, n), one batched call.
+
+        ``prepared``: X as the GA makes them, in [0, 1] and, with ``max_gene``, rescaled so each
+        pattern's largest gene is 1; :meth:`prepare` would return them unchanged (clipping
+        changes nothing, and a pattern whose largest gene is 1 is divided by 1), so it is skipped."""
+        A = np.asarray(X, dtype=float) if prepared else self.prepare(X)
         k, n, _ = A.shape
         flat = A.reshape(k * n, self.n_channels)
-        angle = np.repeat(self.angle, n)
-        resting = np.asarray(self.resting.resting_angles(flat, start_angle_deg=angle, counter_torque_nm=np.repeat(self.counter, n)), dtype=float)
-        torque = np.asarray(self.torque_function.muscle_torque(angle, flat), dtype=float)
-        loss, fitness = paper_loss(resting, torque, target_angle_deg=angle, target_torque_nm=np.repeat(self.torque, n),
+        if self._repeated is None or self._repeated[0].size != k * n:
+            self._repeated = tuple(np.repeat(v, n) for v in (self.angle, self.counter, self.torque))
+        angle, counter, target_torque = self._repeated
+        if self._with_torque:  # the evaluator's muscle torque at the start angle: the trial's angle
+            resting, torque = self.resting.resting_angles_and_torque(flat, start_angle_deg=angle, counter_torque_nm=counter)
+        else:
+            resting = self.resting.resting_angles(flat, start_angle_deg=angle, counter_torque_nm=counter)
+            torque = self.torque_function.muscle_torque(angle, flat)
+        resting, torque = np.asarray(resting, dtype=float), np.asarray(torque, dtype=float)
+        loss, fitness = paper_loss(resting, torque, target_angle_deg=angle, target_torque_nm=target_torque,
                                    tie_break=self.tie_break)
         return {"activations": A, "loss": loss.reshape(k, n), "fitness": fitness.reshape(k, n),
                 "resting_angle_deg": resting.reshape(k, n), "knee_torque_nm": torque.reshape(k, n)}
@@ -189,14 +204,14 @@ class _Batch:
         X = np.stack([g.random((population, self.n_channels)) for g in rngs])
         if self.max_gene:
             X = rescale_max_gene(X)
-        values = self.evaluate(X)
+        values = self.evaluate(X, prepared=True)
         n_eval = population
         histories = [[] for _ in range(k)]
         self._record(histories, values, 1, n_eval)
         rows = np.arange(k)[:, None]
         for generation in range(2, generations + 1):
             offspring = _offspring(X, values["loss"], rngs, population, self.max_gene)
-            new = self.evaluate(offspring)
+            new = self.evaluate(offspring, prepared=True)
             n_eval += population
             merged = {key: np.concatenate([values[key], new[key]], axis=1) for key in values}
             merged_X = np.concatenate([X, offspring], axis=1)
@@ -251,39 +266,64 @@ def _offspring(X, loss, rngs, n_offspring, max_gene):
     """``n_offspring`` new, distinct patterns per trial: tournament, SBX, PM, repair, no duplicates."""
     k, population, n_channels = X.shape
     n_matings = math.ceil(n_offspring / 2)
-    kept = [np.empty((0, n_channels)) for _ in range(k)]
+    kept = np.empty((k, n_offspring, n_channels))
+    count = np.zeros(k, dtype=int)  # offspring kept so far per trial
+    slots = np.arange(n_offspring)
     active = np.arange(k)
     for _ in range(MAX_MATING_ROUNDS):
         subset = [rngs[i] for i in active]
         parents = _tournament(loss[active], subset, n_matings)
         rows = np.arange(active.size)[:, None]
-        first, second = X[active][rows, parents[..., 0]], X[active][rows, parents[..., 1]]
+        here = X[active]
+        first, second = here[rows, parents[..., 0]], here[rows, parents[..., 1]]
         children = _mutate(_sbx(first, second, subset), subset)
         if max_gene:
             children = rescale_max_gene(children)
-        for j, i in enumerate(active):
-            fresh = _drop_duplicates(children[j], np.vstack([X[i], kept[i]]))
-            kept[i] = np.vstack([kept[i], fresh[: n_offspring - kept[i].shape[0]]])
-        active = np.array([i for i in active if kept[i].shape[0] < n_offspring], dtype=int)
+        so_far = count[active]
+        existing = np.concatenate([here, kept[active]], axis=1)
+        valid = np.concatenate([np.ones((active.size, population), bool), slots[None, :] < so_far[:, None]], axis=1)
+        fresh = _fresh(children, existing, valid)
+        rank = np.cumsum(fresh, axis=1)  # 1 for a trial's first fresh candidate, 2 for its second, ...
+        take = fresh & (rank <= (n_offspring - so_far)[:, None])
+        trial, candidate = np.nonzero(take)
+        kept[active[trial], so_far[trial] + rank[trial, candidate] - 1] = children[trial, candidate]
+        count[active] = so_far + take.sum(axis=1)
+        active = active[count[active] < n_offspring]
         if not active.size:
             break
     for i in active:  # no distinct offspring within the rounds (a collapsed population): repeat parents
-        short = n_offspring - kept[i].shape[0]
-        kept[i] = np.vstack([kept[i], X[i][np.arange(short) % population]])
-    return np.stack(kept)
+        short = n_offspring - count[i]
+        kept[i, count[i]:] = X[i][np.arange(short) % population]
+    return kept
+
+
+def _fresh(candidates, existing, valid):
+    """Which ``candidates`` (trials, c, n) are equal to none of the ``existing`` rows (trials, e,
+    n) marked ``valid`` (trials, e) nor to an earlier candidate of their trial (rows compared by
+    their bytes, -0.0 made 0.0 first, so equal exactly as ``==`` is): (trials, c) booleans."""
+    fresh = np.ones(candidates.shape[:2], bool)
+    keys, known = _row_bytes(candidates), _row_bytes(existing)
+    for trial, (rows, old, ok) in enumerate(zip(keys, known, valid.tolist())):
+        seen = {key for key, use in zip(old, ok) if use}
+        for index, key in enumerate(rows):
+            if key in seen:
+                fresh[trial, index] = False
+            else:
+                seen.add(key)
+    return fresh
+
+
+def _row_bytes(rows):
+    """Each row of ``rows`` (trials, m, n) as bytes, -0.0 made 0.0: nested lists (trials, m)."""
+    rows = np.ascontiguousarray(rows + 0.0)
+    return rows.view(np.dtype((np.void, rows.dtype.itemsize * rows.shape[-1]))).reshape(rows.shape[:-1]).tolist()
 
 
 def _drop_duplicates(candidates, existing):
-    """Candidates equal to none of ``existing`` nor to an earlier candidate, in order (rows
-    compared by their bytes, -0.0 made 0.0 first, so equal exactly as ``==`` is)."""
-    seen = {row.tobytes() for row in existing + 0.0}
-    keep = []
-    for index, row in enumerate(candidates + 0.0):
-        key = row.tobytes()
-        if key not in seen:
-            seen.add(key)
-            keep.append(index)
-    return candidates[keep]
+    """Candidates (c, n) equal to none of ``existing`` (e, n) nor to an earlier candidate, in
+    order (:func:`_fresh` of one trial)."""
+    candidates, existing = np.asarray(candidates, dtype=float), np.asarray(existing, dtype=float)
+    return candidates[_fresh(candidates[None], existing[None], np.ones((1, existing.shape[0]), bool))[0]]
 
 
 def _tournament(loss, rngs, n_matings):
@@ -291,12 +331,12 @@ def _tournament(loss, rngs, n_matings):
     k, population = loss.shape
     n_random = n_matings * 2 * 2
     n_perms = math.ceil(n_random / population)
-    picks, coins = [], []
-    for g in rngs:
-        picks.append(np.argsort(g.random((n_perms, population)), axis=1).ravel()[:n_random])
-        coins.append(g.random(n_matings * 2) < 0.5)
-    P = np.stack(picks).reshape(k, n_matings * 2, 2)
-    coin = np.stack(coins)
+    keys, coin = np.empty((k, n_perms, population)), np.empty((k, n_matings * 2))
+    for g, key, toss in zip(rngs, keys, coin):  # each trial's draws into its rows, in its own order
+        g.random(out=key)
+        g.random(out=toss)
+    P = np.argsort(keys, axis=-1).reshape(k, -1)[:, :n_random].reshape(k, n_matings * 2, 2)  # random permutations
+    coin = coin < 0.5
     rows = np.arange(k)[:, None]
     a, b = P[..., 0], P[..., 1]
     la, lb = loss[rows, a], loss[rows, b]
@@ -315,8 +355,11 @@ def _sbx_betaq(beta, u, eta):
 def _sbx(first, second, rngs):
     """Simulated binary crossover on [0, 1] genes (pymoo's SBX): children (k, 2 * m, n)."""
     k, m, n_var = first.shape
-    mating = np.stack([g.random(m) for g in rngs]) < CROSSOVER_PROBABILITY
-    draws = np.stack([g.random((3, m, n_var)) for g in rngs])  # gene crossed, spread, exchange
+    mating, draws = np.empty((k, m)), np.empty((k, 3, m, n_var))  # draws: gene crossed, spread, exchange
+    for g, mate, draw in zip(rngs, mating, draws):
+        g.random(out=mate)
+        g.random(out=draw)
+    mating = mating < CROSSOVER_PROBABILITY
     cross = (draws[:, 0] < CROSSOVER_GENE_PROBABILITY) & (np.abs(first - second) > 1e-14) & mating[..., None]
     u = draws[:, 1]
     smaller = first < second
@@ -336,8 +379,11 @@ def _sbx(first, second, rngs):
 def _mutate(X, rngs):
     """Polynomial mutation on [0, 1] genes (pymoo's PM)."""
     k, n, n_var = X.shape
-    draws = np.stack([g.random((2, n, n_var)) for g in rngs])  # gene mutated, spread
-    individual = np.stack([g.random(n) for g in rngs]) <= MUTATION_PROBABILITY
+    draws, individual = np.empty((k, 2, n, n_var)), np.empty((k, n))  # draws: gene mutated, spread
+    for g, draw, one in zip(rngs, draws, individual):
+        g.random(out=draw)
+        g.random(out=one)
+    individual = individual <= MUTATION_PROBABILITY
     mutate = (draws[:, 0] < mutation_gene_probability(n_var)) & individual[..., None]
     u = draws[:, 1]
     power = 1.0 / (MUTATION_ETA + 1.0)

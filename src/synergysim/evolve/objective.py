@@ -397,8 +397,10 @@ class StaticRestingAngle:
         """``(muscle, on_grid, bounds)`` for patterns ``A``: ``muscle(angle_deg (N,), rows (N,))``
         the muscle torque of patterns ``A[rows]`` at the angles; ``on_grid(index (c, m), rows
         (m,), inside)`` that of pattern ``rows[j]`` at the grid angles ``index[:, j]`` (where
-        ``inside``, 0 elsewhere, or anything: ignored there); ``bounds(rows)`` the evaluator's
-        bounds of the torque over blocks of grid angles and the block size, or None.
+        ``inside``, 0 elsewhere, or anything: ignored there); ``bounds`` the evaluator's bounds
+        of the torque over blocks of grid angles, ``(of_rows, at_blocks, block)``: ``of_rows(rows)``
+        those of every block, ``at_blocks(rows, blocks)`` those of one block per pattern (None
+        when the evaluator has no such call) and the block size; or None.
 
         Through the torque function's per-pattern evaluator when it has one
         (``pattern_torques(A, grid_deg=grid)``, e.g. the fast evaluator's: each pattern carried
@@ -411,7 +413,7 @@ class StaticRestingAngle:
             has_bounds = callable(getattr(curves, "grid_bounds", None))
             return ((lambda angle, rows: np.asarray(curves.muscle_torque(angle, rows), dtype=float)),
                     (lambda index, rows, inside: np.asarray(curves.grid_torque(index, rows), dtype=float)),
-                    (lambda rows: (curves.grid_bounds(rows), curves.block)) if has_bounds else None)
+                    (curves.grid_bounds, getattr(curves, "block_bounds", None), curves.block) if has_bounds else None)
 
         def muscle(angle, rows):
             return np.asarray(self.torque_function.muscle_torque(angle, A[rows]), dtype=float)
@@ -486,13 +488,21 @@ class StaticRestingAngle:
         evaluator's ``pattern_torques``) every pattern is carried to the muscles' tables once,
         for the walk and the refinement alike.
         """
+        return self.resting_angles_and_torque(activations, start_angle_deg=start_angle_deg,
+                                              counter_torque_nm=counter_torque_nm)[0]
+
+    def resting_angles_and_torque(self, activations, *, start_angle_deg, counter_torque_nm) -> tuple[np.ndarray, np.ndarray]:
+        """``(resting angles, muscle torque at the start)``: :meth:`resting_angles` and each
+        pattern's muscle torque (N·m) at its start angle, which the search takes anyway (the
+        torque function's ``muscle_torque`` there, the same bits)."""
         A = np.atleast_2d(np.asarray(activations, dtype=float))
         n = A.shape[0]
         lo, hi = self.angle_range_deg
         start = np.broadcast_to(np.asarray(start_angle_deg, dtype=float), (n,)).copy()
         counter = np.broadcast_to(np.asarray(counter_torque_nm, dtype=float), (n,)).copy()
         muscle, on_grid, bounds = self._muscle(A)
-        net_start = self._net(muscle, start, np.arange(n), counter)
+        start_torque = muscle(start, np.arange(n))
+        net_start = self._down(start_torque + np.asarray(self.torque_function.gravity_moment(start), dtype=float) - counter)
         grid = self._grid
         last = grid.size - 1
         extend, flex = net_start > 0, net_start < 0
@@ -514,6 +524,11 @@ class StaticRestingAngle:
             skip[pending] = self._certified_steps(bounds, pending, first, direction, sign, counter, steps_inside)
         ahead = steps_inside - skip
         pending = pending[ahead[pending] > 0]
+        # the net torque at each bracket's ends where the walk has it (NaN: not evaluated, the
+        # refinement evaluates it), and at the last angle each pattern was evaluated at (the start)
+        net_lo = np.full(n, np.nan)
+        net_hi = np.full(n, np.nan)
+        last_net = np.where(skip == 0, net_start, np.nan)
         done = 0
         # walk the grid lazily, one angle, then two, four, ... at a time (each angle evaluated once):
         # most patterns meet their zero within a few degrees of the start (or of the angles
@@ -525,22 +540,34 @@ class StaticRestingAngle:
             steps = skip[pending][None, :] + np.arange(done, done + size)[:, None]  # (c, m) steps from the start
             index = first[pending][None, :] + direction[pending][None, :] * steps
             inside = (index >= 0) & (index <= last)
-            at = np.clip(index, 0, last)  # steps beyond the range's ends are evaluated at it and ignored
+            at = np.minimum(np.maximum(index, 0), last)  # steps beyond the range's ends: evaluated at it, ignored
             net = self._down(on_grid(at, pending, inside) + self._gravity_grid[at] - counter[pending][None, :])
             hit = inside & (net * sign[pending][None, :] <= 0)  # the net torque has turned against the motion
             found = hit.any(axis=0)
-            step = steps[np.argmax(hit, axis=0), np.arange(pending.size)]
+            at_hit = np.argmax(hit, axis=0)
+            columns = np.arange(pending.size)
+            step = steps[at_hit, columns]
             rows = pending[found]
             far = grid[first[rows] + direction[rows] * step[found]]
-            previous = np.clip(first[rows] + direction[rows] * (step[found] - 1), 0, last)
+            previous = np.minimum(np.maximum(first[rows] + direction[rows] * (step[found] - 1), 0), last)
             near = np.where(step[found] > 0, grid[previous], start[rows])
             bracket_lo[rows], bracket_hi[rows] = np.minimum(near, far), np.maximum(near, far)
+            # the net torque there: at the hit, and one step before it (in this round, or the
+            # last of the previous one, or the start; NaN where that angle was skipped)
+            h, c = at_hit[found], columns[found]
+            net_far = net[h, c]
+            net_near = np.where(h > 0, net[np.maximum(h - 1, 0), c], last_net[rows])
+            near_is_lo = near <= far
+            net_lo[rows] = np.where(near_is_lo, net_near, net_far)
+            net_hi[rows] = np.where(near_is_lo, net_far, net_near)
+            last_net[pending] = net[-1]
             done += size
             pending = pending[~found & (done < ahead[pending])]
         todo = np.flatnonzero(np.isfinite(bracket_lo))
         if todo.size:
-            resting[todo] = self._refine(muscle, todo, bracket_lo[todo].copy(), bracket_hi[todo].copy(), counter[todo])
-        return resting
+            resting[todo] = self._refine(muscle, todo, bracket_lo[todo], bracket_hi[todo], counter[todo],
+                                         f_lo=net_lo[todo], f_hi=net_hi[todo])
+        return resting, start_torque
 
     def _certified_steps(self, bounds, pending, first, direction, sign, counter, steps_inside):
         """Grid steps each pattern of ``pending`` can pass without evaluating: the steps, from
@@ -548,21 +575,43 @@ class StaticRestingAngle:
         per-pattern evaluator's ``grid_bounds``), of the gravity moment (its values on the grid)
         and the counter torque show the net torque keeps driving the motion by more than the
         rounding of its evaluation; up to the first block without that proof (all its
-        ``steps_inside`` if there is none)."""
-        found, block = bounds(pending)
-        if found is None:
-            return np.zeros(pending.size, dtype=int)
-        low, high, slack = found  # (m, n_blocks)
+        ``steps_inside`` if there is none).
+
+        Where the evaluator gives the bounds of one block per pattern (``block_bounds``), the
+        block of each pattern's first grid angle is tried first: a pattern without the proof
+        there passes nothing (most of a GA's patterns, which start near a balance), and only the
+        others' bounds are taken over every block."""
+        of_rows, at_blocks, block = bounds
         n_grid = self._grid.size
         starts = np.arange(0, n_grid, block)
         g_low = np.minimum.reduceat(self._gravity_grid, starts)
         g_high = np.maximum.reduceat(self._gravity_grid, starts)
-        c = counter[pending][:, None]
-        margin = slack + 1e-9 * (np.maximum(np.abs(g_low), np.abs(g_high))[None, :] + np.abs(c))
         # the motion goes on while sign * N > 0; N is the torque's sign that drives the angle down
-        drives = sign[pending] * (-1.0 if self._negate else 1.0)
-        keeps_moving = np.where(drives[:, None] > 0, low + g_low - c > margin, high + g_high - c < -margin)
-        f, d = first[pending], direction[pending]
+        drives = sign * (-1.0 if self._negate else 1.0)
+        skip = np.zeros(pending.size, dtype=int)
+        if at_blocks is not None:
+            here = first[pending] // block
+            found = at_blocks(pending, here)
+            if found is None:
+                return skip
+            low, high, slack = found  # (m,)
+            c = counter[pending]
+            margin = slack + 1e-9 * (np.maximum(np.abs(g_low[here]), np.abs(g_high[here])) + np.abs(c))
+            keeps_moving = np.where(drives[pending] > 0, low + g_low[here] - c > margin, high + g_high[here] - c < -margin)
+            if not keeps_moving.any():
+                return skip
+            chosen = np.flatnonzero(keeps_moving)
+        else:
+            chosen = np.arange(pending.size)
+        rows = pending[chosen]
+        found = of_rows(rows)
+        if found is None:
+            return skip
+        low, high, slack = found  # (m, n_blocks)
+        c = counter[rows][:, None]
+        margin = slack + 1e-9 * (np.maximum(np.abs(g_low), np.abs(g_high))[None, :] + np.abs(c))
+        keeps_moving = np.where(drives[rows][:, None] > 0, low + g_low - c > margin, high + g_high - c < -margin)
+        f, d = first[rows], direction[rows]
         here = f // block
         blocks = np.arange(starts.size)[None, :]
         ahead = np.where(d[:, None] > 0, blocks >= here[:, None], blocks <= here[:, None])
@@ -571,7 +620,8 @@ class StaticRestingAngle:
         highest = starts.size - 1 - np.argmax(stops[:, ::-1], axis=1)  # ... and going down
         up = np.maximum(0, lowest * block - f)
         down = np.maximum(0, f - (np.minimum((highest + 1) * block, n_grid) - 1))
-        return np.where(stops.any(axis=1), np.where(d > 0, up, down), steps_inside[pending])
+        skip[chosen] = np.where(stops.any(axis=1), np.where(d > 0, up, down), steps_inside[rows])
+        return skip
 
     #: grid angles walked per round in :meth:`resting_angles` (a last round takes the rest; ``()``:
     #: the whole grid in one evaluation, measured slower in ``benchmarks/bench_fitness.py``)
@@ -580,36 +630,54 @@ class StaticRestingAngle:
     def _walk_chunks(self, n_grid):
         return tuple(self.walk_chunks) + (n_grid,)
 
-    def _refine(self, muscle, rows, lo, hi, counter):
+    def _refine(self, muscle, rows, lo, hi, counter, *, f_lo=None, f_hi=None):
         """Zeros of N in the brackets [lo, hi] of patterns ``rows`` by the Illinois method (regula
         falsi that halves the weight of a stale end), vectorised; only unconverged patterns are
-        evaluated. ``muscle`` as from :meth:`_muscle`, ``counter`` one value per bracket."""
+        evaluated. ``muscle`` as from :meth:`_muscle`, ``counter`` one value per bracket,
+        ``f_lo`` / ``f_hi`` N at the ends where known (NaN or None: evaluated here).
+
+        The brackets still open are kept packed (each step's arrays hold only those), so every
+        step is a few whole-array operations on them; each bracket's arithmetic is the same in
+        the same order whatever else is being refined."""
         counter = np.broadcast_to(np.asarray(counter, dtype=float), lo.shape)
-        f_lo = self._net(muscle, lo, rows, counter)
-        f_hi = self._net(muscle, hi, rows, counter)
+        f_lo = self._ends(muscle, lo, rows, counter, f_lo)
+        f_hi = self._ends(muscle, hi, rows, counter, f_hi)
         x = 0.5 * (lo + hi)
+        open_ = np.arange(lo.size)  # the brackets not converged, in order
+        a, b, fa, fb, r, c = lo, hi, f_lo, f_hi, np.asarray(rows), counter
         side = np.zeros(lo.size)  # -1: lo was kept last time, +1: hi was kept
-        todo = np.arange(lo.size)
+        tolerance = self.tolerance_deg
         for _ in range(60):
-            if todo.size == 0:
+            if open_.size == 0:
                 break
-            a, b, fa, fb = lo[todo], hi[todo], f_lo[todo], f_hi[todo]
             denominator = fb - fa
             with np.errstate(divide="ignore", invalid="ignore"):
                 guess = (a * fb - b * fa) / denominator
             guess = np.where(np.isfinite(guess) & (guess > a) & (guess < b), guess, 0.5 * (a + b))
-            f_guess = self._net(muscle, guess, rows[todo], counter[todo])
+            f_guess = self._net(muscle, guess, r, c)
             same_as_lo = np.sign(f_guess) == np.sign(fa)
             # move the end with the same sign as f(guess); halve the stale end's value (Illinois)
-            lo[todo] = np.where(same_as_lo, guess, a)
-            f_lo[todo] = np.where(same_as_lo, f_guess, np.where(side[todo] == -1, 0.5 * fa, fa))
-            hi[todo] = np.where(same_as_lo, b, guess)
-            f_hi[todo] = np.where(same_as_lo, np.where(side[todo] == 1, 0.5 * fb, fb), f_guess)
-            side[todo] = np.where(same_as_lo, 1, -1)
-            x[todo] = guess
-            converged = (np.abs(f_guess) < 1e-8) | (hi[todo] - lo[todo] < self.tolerance_deg)
-            todo = todo[~converged]
+            a, fa, b, fb = (np.where(same_as_lo, guess, a),
+                            np.where(same_as_lo, f_guess, np.where(side == -1, 0.5 * fa, fa)),
+                            np.where(same_as_lo, b, guess),
+                            np.where(same_as_lo, np.where(side == 1, 0.5 * fb, fb), f_guess))
+            side = np.where(same_as_lo, 1.0, -1.0)
+            x[open_] = guess
+            going = ~((np.abs(f_guess) < 1e-8) | (b - a < tolerance))
+            if not going.all():
+                open_, a, b, fa, fb, r, c, side = (v[going] for v in (open_, a, b, fa, fb, r, c, side))
         return x
+
+    def _ends(self, muscle, at, rows, counter, known):
+        """N at the bracket ends ``at`` of patterns ``rows``: ``known`` where it is a number, else
+        evaluated."""
+        if known is None:
+            return self._net(muscle, at, rows, counter)
+        values = np.array(known, dtype=float)
+        missing = np.flatnonzero(np.isnan(values))
+        if missing.size:
+            values[missing] = self._net(muscle, at[missing], np.asarray(rows)[missing], counter[missing])
+        return values
 
 
 class DynamicRestingAngle:

@@ -269,7 +269,9 @@ class TorqueSurface:
         """The angle half of the table interpolation: each angle's grid cell ``i`` (its lower
         grid angle) and its fraction ``du`` (..., 1) of the way to the next."""
         step = self.angles_deg[1] - self.angles_deg[0]
-        u = np.clip((angle - self.angles_deg[0]) / step, 0.0, len(self.angles_deg) - 1.000001)
+        # clipped by maximum and minimum (np.clip's values here: the angles are inside the range,
+        # never -0.0 from the subtraction; np.clip costs more per call)
+        u = np.minimum(np.maximum((angle - self.angles_deg[0]) / step, 0.0), len(self.angles_deg) - 1.000001)
         i = u.astype(int)
         return i, (u - i)[..., None]
 
@@ -434,11 +436,13 @@ class TorqueSurface:
                 least, most, arm_low, arm_high = (np.stack(v) for v in (low, high, arm_low, arm_high))
                 arm_low, arm_high = arm_low[:, None, :], arm_high[:, None, :]  # (n_blocks, 1, n_names)
                 # each muscle's torque bounds per (block, activation cell): with a force >= 0 the
-                # arm's sign picks the force's end; laid out (cell, muscle, block) for the gather
-                lower = np.where(arm_low < 0, arm_low * most, arm_low * least).transpose(1, 2, 0)
-                upper = np.where(arm_high < 0, arm_high * least, arm_high * most).transpose(1, 2, 0)
+                # arm's sign picks the force's end; one row per (muscle, cell), the lower bounds of
+                # the blocks then the upper ones, for one gather of a pattern's rows
+                lower = np.where(arm_low < 0, arm_low * most, arm_low * least).transpose(2, 1, 0)
+                upper = np.where(arm_high < 0, arm_high * least, arm_high * most).transpose(2, 1, 0)
                 largest = (np.maximum(np.abs(arm_low), np.abs(arm_high)) * most).max(axis=1).sum(axis=-1)
-                bounds = (np.ascontiguousarray(lower), np.ascontiguousarray(upper), 1e-9 * largest)
+                rows = np.concatenate([lower, upper], axis=-1).reshape(n_names * (n_levels - 1), -1)
+                bounds = (np.ascontiguousarray(rows), 1e-9 * largest)
             cache[key] = (cells, bounds)
         return cache[key]
 
@@ -452,17 +456,28 @@ class TorqueSurface:
 def _corners(table, corner):
     """The four corners of the (angle, level, muscle) ``table`` around the flat indices
     ``corner`` of the lower ones: (angle, level), (angle, level + 1), (angle + 1, level),
-    (angle + 1, level + 1); one take each."""
+    (angle + 1, level + 1); one take each (from the table seen from the corner's offset, so the
+    indices are not shifted)."""
     n_levels, n_names = table.shape[1:]
     flat = table.reshape(-1)
-    return (flat.take(corner), flat.take(corner + n_names), flat.take(corner + n_levels * n_names),
-            flat.take(corner + (n_levels + 1) * n_names))
+    return (flat.take(corner), flat[n_names:].take(corner), flat[n_levels * n_names:].take(corner),
+            flat[(n_levels + 1) * n_names:].take(corner))
 
 
 def _blend(one_minus_du, du, one_minus_dv, dv, f00, f01, f10, f11):
     """The bilinear blend of four corners: along the activation, then along the angle (the one
-    copy of the evaluator's interpolation: every path gives the same bits)."""
-    return one_minus_du * (one_minus_dv * f00 + dv * f01) + du * (one_minus_dv * f10 + dv * f11)
+    copy of the evaluator's interpolation: every path gives the same bits), i.e.
+    ``one_minus_du * (one_minus_dv * f00 + dv * f01) + du * (one_minus_dv * f10 + dv * f11)``,
+    computed in place in the corners' arrays (fresh from :func:`_corners`, of the result's shape;
+    they are overwritten)."""
+    low = np.multiply(one_minus_dv, f00, out=f00)
+    low += np.multiply(dv, f01, out=f01)
+    high = np.multiply(one_minus_dv, f10, out=f10)
+    high += np.multiply(dv, f11, out=f11)
+    low *= one_minus_du
+    high *= du
+    low += high
+    return low
 
 
 class PatternTorques:
@@ -502,7 +517,7 @@ class PatternTorques:
         level, self._fraction = surface._activation_cells(muscle_act)
         self._one_minus_fraction = 1 - self._fraction
         self._column = level * n_names + np.arange(n_names)  # flat index of (level, muscle) in an angle's table
-        self._level = level
+        self._bound_row = np.ascontiguousarray((level + np.arange(n_names) * (n_levels - 1)).T)  # (muscle, cell) rows
         self._grid = self._bounds = None
         if grid_deg is not None:
             self._grid, self._bounds = surface._grid_tables(grid_deg, self.block)
@@ -519,7 +534,8 @@ class PatternTorques:
         corner = (i * (n_levels * n_names))[:, None] + self._column[rows]
         force = _blend(1 - du, du, self._one_minus_fraction[rows], self._fraction[rows],
                        *_corners(surface._force_table, corner))
-        return (surface._arm_at(i, du) * force).sum(axis=-1)
+        force *= surface._arm_at(i, du)
+        return np.add.reduce(force, axis=-1)
 
     def grid_torque(self, index, rows) -> np.ndarray:
         """Muscle torque (N·m) of pattern ``rows[j]`` at the grid angles ``grid_deg[index[:, j]]``.
@@ -532,9 +548,10 @@ class PatternTorques:
             raise InputError("grid_deg", "PatternTorques was made without grid_deg; grid_torque needs it")
         offset, one_minus_du, du, arms = self._grid
         corner = offset[index][..., None] + self._column[rows][None]
-        force = _blend(one_minus_du[index], du[index], self._one_minus_fraction[rows][None], self._fraction[rows][None],
-                       *_corners(self._surface._force_table, corner))
-        return (arms[index] * force).sum(axis=-1)
+        force = _blend(one_minus_du.take(index, axis=0), du.take(index, axis=0), self._one_minus_fraction[rows],
+                       self._fraction[rows], *_corners(self._surface._force_table, corner))
+        force *= arms.take(index, axis=0)
+        return np.add.reduce(force, axis=-1)
 
     def grid_bounds(self, rows):
         """Bounds of :meth:`grid_torque` over blocks of :attr:`block` consecutive grid angles
@@ -551,12 +568,22 @@ class PatternTorques:
         """
         if self._bounds is None:
             return None
-        lower, upper, slack = self._bounds  # (n_levels - 1, n_names, n_blocks) x2, (n_blocks,)
-        level = self._level[rows]  # (n_rows, n_names)
-        muscle = np.arange(level.shape[-1])
-        low = lower[level, muscle].sum(axis=1)  # (n_rows, n_blocks)
-        high = upper[level, muscle].sum(axis=1)
-        return low, high, np.broadcast_to(slack, low.shape)
+        table, slack = self._bounds  # (n_names * (n_levels - 1), 2 * n_blocks), (n_blocks,)
+        both = table.take(self._bound_row[:, rows], axis=0).sum(axis=0)  # (n_rows, 2 * n_blocks), summed over muscles
+        n_blocks = slack.size
+        return both[:, :n_blocks], both[:, n_blocks:], np.broadcast_to(slack, (both.shape[0], n_blocks))
+
+    def block_bounds(self, rows, blocks):
+        """:meth:`grid_bounds` of pattern ``rows[j]`` in block ``blocks[j]`` only: ``(low, high,
+        slack)``, each (n_rows,) (the same bounds, summed over the muscles in the same order), or None."""
+        if self._bounds is None:
+            return None
+        table, slack = self._bounds
+        cells = self._bound_row[:, rows]  # (n_names, n_rows)
+        blocks = np.asarray(blocks)
+        low = table[cells, blocks].sum(axis=0)
+        high = table[cells, blocks + slack.size].sum(axis=0)
+        return low, high, slack[blocks]
 
 
 def _every_other(n: int) -> np.ndarray:
