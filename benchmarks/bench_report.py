@@ -13,6 +13,16 @@ version of synergysim is on ``PYTHONPATH`` (run it once with the old tree, once 
 
 Run: ``PYTHONPATH=src python benchmarks/bench_report.py --data DIR --label after [--figures png]``;
 the results are merged into ``bench_report.json`` beside this script under the label.
+
+``--writing`` (issue 22 item 3, the output writing half) times instead every step of the run that
+writes its outputs: the OpenSim files of each trial (``stages.opensim_trial_files``), the unit
+cache's entries (``UnitCache.put``), the files the units' keepers write or check (each recording's
+figure data, the OpenSim files' check, ``pipeline._written``) and the outputs at the end
+(``runner._write_outputs``: the tables, ``store.write_table``; the HTML report, ``write_report``;
+the figure data, JSON documents). ``--study`` and ``--out`` name the study folder and the output
+folder (default: under ``--data``); the results go under ``"writing"`` in the JSON. Run the old
+and the new tree in turn (interleaved: the machine is shared, so only pairs run close together
+compare).
 """
 
 from __future__ import annotations
@@ -55,7 +65,12 @@ def main() -> None:
     parser.add_argument("--label", required=True, help="the results' name in the JSON (before / after)")
     parser.add_argument("--figures", default=None, help="[report] figures (after only: browser, png, svg)")
     parser.add_argument("--json", type=Path, default=Path(__file__).with_name("bench_report.json"))
+    parser.add_argument("--writing", action="store_true", help="time the output writing (issue 22 item 3)")
+    parser.add_argument("--study", type=Path, default=None, help="the study folder (default DATA/paper)")
+    parser.add_argument("--out", type=Path, default=None, help="the output folder (default DATA/out_LABEL)")
     args = parser.parse_args()
+    if args.writing:
+        return writing(args)
 
     import synergysim
     from synergysim.study import pipeline, runner, stages
@@ -127,6 +142,58 @@ def main() -> None:
     }
     results = json.loads(args.json.read_text()) if args.json.exists() else {}
     results[args.label] = entry
+    args.json.write_text(json.dumps(results, indent=2) + "\n")
+    print(json.dumps(entry, indent=2))
+
+
+#: The writing steps ``--writing`` times: (module, function, key); a step the tree lacks is skipped.
+WRITING_STEPS = (
+    ("synergysim.study.runner", "_write_outputs", "outputs_s"),
+    ("synergysim.study.runner", "write_table", "tables_s"),
+    ("synergysim.report", "write_report", "report_s"),
+    ("synergysim.study.stages", "opensim_trial_files", "opensim_files_s"),
+    ("synergysim.study.pipeline", "figure_data_npz", "unit_figure_data_s"),
+    ("synergysim.study.pipeline", "atomic_write_bytes", "unit_writes_s"),
+    ("synergysim.study.pipeline", "_written", "opensim_check_s"),
+)
+
+
+def writing(args) -> None:
+    """One serial paper-scale run with a stopwatch on each step that writes the run's outputs."""
+    import importlib
+
+    import synergysim
+    from synergysim.study import runner
+    from synergysim.study.store import UnitCache
+
+    study = args.study or args.data / "paper"
+    out = args.out or args.data / f"out_{args.label}"
+    shutil.rmtree(out, ignore_errors=True)
+    totals: dict = {}
+    timed = [key for module, name, key in WRITING_STEPS if _stopwatch(importlib.import_module(module), name, totals, key)]
+    _stopwatch(UnitCache, "put", totals, "cache_put_s")
+    load_before = os.getloadavg()[0]
+    start = time.perf_counter()
+    result = runner.run_study(study, {}, out=out, progress="none")
+    wall = time.perf_counter() - start
+    load_after = os.getloadavg()[0]
+    # the whole of the writing: the units' (OpenSim files, cache entries, figure data written or
+    # checked where they run) and the outputs at the end (which hold the tables and the report); a
+    # rewrite by the OpenSim check (none in a run from an empty folder) would be counted twice
+    units = sum(totals.get(k, 0.0) for k in ("opensim_files_s", "cache_put_s", "unit_figure_data_s", "unit_writes_s"))
+    check = totals.get("opensim_check_s", 0.0)
+    entry = {
+        "code": str(Path(synergysim.__file__).parent),
+        "recordings": len(result.tables["recordings"]),
+        "wall_s": round(wall, 2),
+        "load_average_1min": [round(load_before, 2), round(load_after, 2)],
+        "stage_seconds": result.provenance.get("stage_seconds"),
+        **{k: (round(v, 3) if isinstance(v, float) else v) for k, v in sorted(totals.items())},
+        "timed": timed,
+        "writing_s": round(units + check + totals.get("outputs_s", 0.0), 3),
+    }
+    results = json.loads(args.json.read_text()) if args.json.exists() else {}
+    results.setdefault("writing", {})[args.label] = entry
     args.json.write_text(json.dumps(results, indent=2) + "\n")
     print(json.dumps(entry, indent=2))
 

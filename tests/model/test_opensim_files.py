@@ -2,18 +2,22 @@
 
 Known answer: a forward simulation in OpenSim, driven only by the written controls file and posed
 only from the written motion file (knee locked: isometric), gives back the static knee torque of
-:func:`synergysim.protocol.isometric_knee_torque` for the same activations.
+:func:`synergysim.protocol.isometric_knee_torque` for the same activations. The files are the
+bytes OpenSim's own ``Storage.printToFile`` writes for the same columns (synergysim formats them
+itself, without a scratch file).
 """
 
 from __future__ import annotations
 
 import math
+import os
 
+import numpy as np
 import pytest
 
 from synergysim.errors import InputError
 from synergysim.model._opensim import opensim_module
-from synergysim.model.opensim_files import write_controls_sto, write_coordinates_mot, write_trial_files
+from synergysim.model.opensim_files import trial_file_bytes, write_controls_sto, write_coordinates_mot, write_trial_files
 from synergysim.protocol import isometric_knee_torque
 
 PATTERN = {"RF": 1.0, "VL": 0.8, "VM": 0.9, "ST": 0.1, "BF": 0.1, "MG": 0.0, "TA": 0.0}
@@ -225,3 +229,77 @@ def test_user_model_trial_files_cover_every_muscle_and_the_held_joints(variant_m
                                                                 "ankle_angle_r"]
     assert _column(motion, "knee_angle_r")[0] == pytest.approx(
         math.degrees(user_model.coordinate_value(ANGLE_DEG)), abs=1e-8)
+
+
+def _printed_by_opensim(path, name, columns, *, duration_s, in_degrees) -> bytes:
+    """What OpenSim's ``Storage`` prints for constant ``columns`` at t = 0 and ``duration_s``
+    (its default output precision, 8 decimals), by the OpenSim API alone."""
+    osim = opensim_module()
+    storage = osim.Storage()
+    storage.setName(name)
+    labels, row = osim.ArrayStr(), osim.ArrayDouble()
+    labels.append("time")
+    for label, value in columns.items():
+        labels.append(label)
+        row.append(float(value))
+    storage.setColumnLabels(labels)
+    storage.append(0.0, row)
+    storage.append(float(duration_s), row)
+    storage.setInDegrees(in_degrees)
+    previous = osim.IO.GetPrecision()
+    osim.IO.SetPrecision(8)
+    try:
+        assert storage.printToFile(str(path), "w")
+    finally:
+        osim.IO.SetPrecision(previous)
+    return path.read_bytes()
+
+
+#: Values whose printing could go wrong: signed zeros and values that round to them, ties and
+#: near-ties at the 8th decimal, the angle limits, large magnitudes that widen the column.
+EDGE_VALUES = [0.0, -0.0, 1.0, 0.5, 1e-9, -1e-9, 5e-9, -5e-9, 0.123456785, 0.123456775, 2.5e-8, 0.999999995,
+               -45.123456, 179.99999999, -179.999999995, 1e6 + 0.1, -123456789.123456789, 1e15 / 3, 0.1 + 0.2]
+
+
+@pytest.mark.parametrize("duration_s", [1.0, 0.25, 1e-3, 10 / 3, 100.0])
+def test_files_are_the_bytes_opensims_storage_prints(tmp_path, duration_s):
+    rng = np.random.default_rng(7)
+    coordinates = {f"q{i}": value for i, value in enumerate(EDGE_VALUES + list(rng.uniform(-200, 200, 40)))}
+    written = write_coordinates_mot(tmp_path / "mine.mot", coordinates, duration_s=duration_s)
+    assert written.read_bytes() == _printed_by_opensim(tmp_path / "opensim.mot", "Coordinates", coordinates,
+                                                       duration_s=duration_s, in_degrees=True)
+    activations = {f"m{i}": value for i, value in enumerate([0.0, 1.0, 0.5, 0.123456785, 5e-9, 0.01]
+                                                            + list(rng.uniform(0, 1, 40)))}
+    written = write_controls_sto(tmp_path / "mine.sto", activations, duration_s=duration_s)
+    assert written.read_bytes() == _printed_by_opensim(tmp_path / "opensim.sto", "Controls", activations,
+                                                       duration_s=duration_s, in_degrees=False)
+
+
+@pytest.mark.parametrize("angle", [0.0, 20.0, 60.0, 90.0, 33.3333333333])
+def test_trial_files_are_opensims_for_the_models_muscles_and_coordinates(knee_model, tmp_path, angle):
+    rng = np.random.default_rng(int(angle * 1000))
+    activations = knee_model.model_activations(dict(zip(PATTERN, rng.uniform(0, 1, len(PATTERN)))))
+    files = trial_file_bytes(knee_model, angle, activations)
+    written = write_trial_files(knee_model, angle, activations, tmp_path, "t")
+    assert {ending: (tmp_path / f"t_{ending}").read_bytes() for ending in files} == files
+    controls = {name: activations.get(name, 0.0) for name in knee_model.model_muscles}
+    assert files["controls.sto"] == _printed_by_opensim(tmp_path / "o.sto", "Controls", controls, duration_s=1.0,
+                                                        in_degrees=False)
+    coordinates = {"knee_angle_r": math.degrees(knee_model.coordinate_value(angle)),
+                   "hip_flexion_r": knee_model.hip_flexion_deg, "ankle_angle_r": knee_model.ankle_deg}
+    assert files["coordinates.mot"] == _printed_by_opensim(tmp_path / "o.mot", "Coordinates", coordinates,
+                                                           duration_s=1.0, in_degrees=True)
+    assert set(written) == {"controls", "motion"}
+
+
+def test_durable_files_are_fsynced_before_they_replace_the_old_ones(knee_model, tmp_path, monkeypatch):
+    synced = []
+    real_fsync = os.fsync
+    monkeypatch.setattr(os, "fsync", lambda fd: (synced.append(fd), real_fsync(fd)))
+    activations = knee_model.model_activations(PATTERN)
+    write_trial_files(knee_model, ANGLE_DEG, activations, tmp_path, "durable")
+    assert len(synced) == 2
+    write_trial_files(knee_model, ANGLE_DEG, activations, tmp_path, "fast", durable=False)
+    assert len(synced) == 2
+    assert ((tmp_path / "fast_controls.sto").read_bytes() == (tmp_path / "durable_controls.sto").read_bytes()
+            == trial_file_bytes(knee_model, ANGLE_DEG, activations)["controls.sto"])

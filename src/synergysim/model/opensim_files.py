@@ -10,29 +10,31 @@ that OpenSim reads without synergysim:
   ``inDegrees=yes`` as the GUI and the tools expect), which the GUI loads onto the model;
 - :func:`write_trial_files` -- both, for a :class:`~synergysim.model.KneeModel` at a knee angle.
 
-Both are written by OpenSim's own ``Storage`` (header: name, ``version=1``, ``nRows``,
-``nColumns``, ``inDegrees``, ``endheader``; values with 8 decimals), into a scratch folder first
-and then atomically over the target (:mod:`synergysim._atomic`), so a failed or interrupted write
-never leaves a half-written file. Values are constant in time: two rows, ``t = 0`` and
-``t = duration_s``.
+Both hold the text OpenSim's own ``Storage`` prints (header: name, ``version=1``, ``nRows``,
+``nColumns``, ``inDegrees``, ``endheader``; the column labels; each value as C's ``%16.8lf``, the
+width and the 8 decimals of OpenSim's default output precision), byte for byte
+(:func:`storage_text`; tests/model holds it to ``Storage.printToFile``), formatted here rather than
+printed by OpenSim through a scratch file, and written atomically (:mod:`synergysim._atomic`), so a
+failed or interrupted write never leaves a half-written file. Values are constant in time: two
+rows, ``t = 0`` and ``t = duration_s``.
 """
 
 from __future__ import annotations
 
 import math
-import tempfile
 from pathlib import Path
 from typing import Mapping
 
 from synergysim._atomic import atomic_write_bytes
 from synergysim.errors import InputError
-from synergysim.model._opensim import opensim_module
 from synergysim.model.knee_model import ANKLE_COORDINATE_CANDIDATES, HIP_COORDINATE_CANDIDATES
 
-__all__ = ["write_controls_sto", "write_coordinates_mot", "write_trial_files"]
+__all__ = ["storage_text", "trial_file_bytes", "write_controls_sto", "write_coordinates_mot", "write_trial_files"]
 
-#: Decimals written (OpenSim's own default output precision).
+#: Decimals written (OpenSim's own default output precision, ``IO::GetPrecision``).
 PRECISION = 8
+#: The width of a value: OpenSim's double format is ``%<PRECISION + 8>.<PRECISION>lf``.
+WIDTH = PRECISION + 8
 
 
 def _check_duration(duration_s) -> float:
@@ -63,40 +65,33 @@ def _check_number(value, source: str, what: str) -> float:
     return number
 
 
-def _write_storage(path, name: str, columns: Mapping[str, float], *, duration_s: float, in_degrees: bool) -> Path:
-    """Constant ``columns`` at t = 0 and t = ``duration_s``, printed by ``opensim.Storage``, then moved
-    atomically to ``path``."""
-    osim = opensim_module()
-    path = Path(path)
-    storage = osim.Storage()
-    storage.setName(name)
-    labels = osim.ArrayStr()
-    labels.append("time")
-    row = osim.ArrayDouble()
-    for label, value in columns.items():
-        labels.append(label)
-        row.append(float(value))
-    storage.setColumnLabels(labels)
-    storage.append(0.0, row)
-    storage.append(float(duration_s), row)
-    storage.setInDegrees(bool(in_degrees))
-    # OpenSim prints to a file name only; print into a scratch folder, then replace the target
-    # atomically (same folder temporary + os.replace) so no reader sees a half-written file.
-    # Storage prints with OpenSim's global precision (the Forward tool, e.g., resets it): pin it.
-    previous_precision = osim.IO.GetPrecision()
-    try:
-        osim.IO.SetPrecision(PRECISION)
-        with tempfile.TemporaryDirectory(prefix="synergysim-osim-") as scratch:
-            scratch_file = Path(scratch) / f"out{path.suffix}"
-            if not storage.printToFile(str(scratch_file), "w") or not scratch_file.is_file():
-                raise OSError(f"OpenSim could not write the storage file {scratch_file}")
-            data = scratch_file.read_bytes()
-    finally:
-        osim.IO.SetPrecision(previous_precision)
-    return atomic_write_bytes(path, data)
+def storage_text(name: str, columns: Mapping[str, float], *, duration_s: float, in_degrees: bool) -> str:
+    """The text ``opensim.Storage`` prints (``printToFile`` at OpenSim's default precision, 8) for
+    constant ``columns`` (label -> value, already checked: :func:`_columns`) at t = 0 and t =
+    ``duration_s``: the header, the labels (``time`` first) tab-separated, then each row's time and
+    values as C's ``%16.8lf`` (Python's ``%`` formatting is the same: the correctly rounded decimal
+    of the double, ``-0.00000000`` for a negative value that rounds to zero), tab-separated."""
+    values = "".join("\t%*.*f" % (WIDTH, PRECISION, value) for value in columns.values())
+    rows = "".join("%*.*f%s\n" % (WIDTH, PRECISION, time, values) for time in (0.0, float(duration_s)))
+    return (f"{name}\nversion=1\nnRows=2\nnColumns={len(columns) + 1}\ninDegrees={'yes' if in_degrees else 'no'}\n"
+            "endheader\ntime\t" + "\t".join(columns) + "\n" + rows)
 
 
-def write_controls_sto(path, model_activations: Mapping[str, float], *, duration_s: float = 1.0) -> Path:
+def _controls_text(model_activations, duration_s) -> str:
+    columns = _columns(model_activations, "model_activations", "muscle", "activation in [0, 1]", "activation of")
+    for muscle, number in columns.items():
+        if not 0.0 <= number <= 1.0:
+            raise InputError("model_activations", f"activation of {muscle} is {number:g}, outside [0, 1]")
+    return storage_text("Controls", columns, duration_s=_check_duration(duration_s), in_degrees=False)
+
+
+def _coordinates_text(coordinates_deg, duration_s) -> str:
+    columns = _columns(coordinates_deg, "coordinates_deg", "coordinate", "value in degrees", "value of coordinate")
+    return storage_text("Coordinates", columns, duration_s=_check_duration(duration_s), in_degrees=True)
+
+
+def write_controls_sto(path, model_activations: Mapping[str, float], *, duration_s: float = 1.0,
+                       durable: bool = True) -> Path:
     """Write constant muscle controls as an OpenSim controls storage (``.sto``).
 
     Parameters
@@ -108,6 +103,8 @@ def write_controls_sto(path, model_activations: Mapping[str, float], *, duration
         each, in the mapping's order. (Thelen2003 muscles clamp activation below at 0.01.)
     duration_s : float, default=1.0
         Time of the last row, seconds; the controls are constant from ``t = 0`` to it.
+    durable : bool, default=True
+        fsync the file before it replaces ``path`` (:func:`synergysim._atomic.atomic_open`).
 
     Returns
     -------
@@ -132,14 +129,11 @@ def write_controls_sto(path, model_activations: Mapping[str, float], *, duration
     nColumns=3
     inDegrees=no
     """
-    columns = _columns(model_activations, "model_activations", "muscle", "activation in [0, 1]", "activation of")
-    for muscle, number in columns.items():
-        if not 0.0 <= number <= 1.0:
-            raise InputError("model_activations", f"activation of {muscle} is {number:g}, outside [0, 1]")
-    return _write_storage(path, "Controls", columns, duration_s=_check_duration(duration_s), in_degrees=False)
+    return atomic_write_bytes(path, _controls_text(model_activations, duration_s).encode("utf-8"), durable=durable)
 
 
-def write_coordinates_mot(path, coordinates_deg: Mapping[str, float], *, duration_s: float = 1.0) -> Path:
+def write_coordinates_mot(path, coordinates_deg: Mapping[str, float], *, duration_s: float = 1.0,
+                          durable: bool = True) -> Path:
     """Write constant coordinate values as an OpenSim motion file (``.mot``, ``inDegrees=yes``).
 
     Parameters
@@ -152,6 +146,8 @@ def write_coordinates_mot(path, coordinates_deg: Mapping[str, float], *, duratio
         converts rotational coordinates to radians on reading (``inDegrees=yes``).
     duration_s : float, default=1.0
         Time of the last row, seconds.
+    durable : bool, default=True
+        fsync the file before it replaces ``path``.
 
     Returns
     -------
@@ -164,8 +160,7 @@ def write_coordinates_mot(path, coordinates_deg: Mapping[str, float], *, duratio
         A value that is not a finite number (naming the coordinate), a bad name, no coordinates, or
         a bad ``duration_s``.
     """
-    columns = _columns(coordinates_deg, "coordinates_deg", "coordinate", "value in degrees", "value of coordinate")
-    return _write_storage(path, "Coordinates", columns, duration_s=_check_duration(duration_s), in_degrees=True)
+    return atomic_write_bytes(path, _coordinates_text(coordinates_deg, duration_s).encode("utf-8"), durable=durable)
 
 
 def _columns(values, source: str, what: str, meaning: str, called: str) -> dict[str, float]:
@@ -183,7 +178,7 @@ def _columns(values, source: str, what: str, meaning: str, called: str) -> dict[
 
 
 def write_trial_files(model, angle_deg: float, model_activations: Mapping[str, float], folder, stem: str, *,
-                      duration_s: float = 1.0) -> dict[str, Path]:
+                      duration_s: float = 1.0, durable: bool = True) -> dict[str, Path]:
     """Write one torque evaluation as ``<stem>_controls.sto`` and ``<stem>_coordinates.mot``.
 
     Parameters
@@ -201,6 +196,11 @@ def write_trial_files(model, angle_deg: float, model_activations: Mapping[str, f
         File name stem (no folders).
     duration_s : float, default=1.0
         Time of the last row of both files, seconds.
+    durable : bool, default=True
+        fsync each file before it replaces the old one (:func:`synergysim._atomic.atomic_open`).
+        A study run writes its trials' files without (``False``): they are copies of the bytes its
+        unit cache holds, and every later run into the folder compares each file with them and
+        rewrites one that differs.
 
     Returns
     -------
@@ -215,9 +215,19 @@ def write_trial_files(model, angle_deg: float, model_activations: Mapping[str, f
         An angle outside the model's range, a muscle name the model does not have, an activation
         outside [0, 1] (naming the muscle), or a stem that is not a plain file name.
     """
-    angle = model.check_angle(angle_deg)
     if not isinstance(stem, str) or not stem or Path(stem).name != stem or stem in (".", ".."):
         raise InputError("stem", f"must be a plain file name without folders, got {stem!r}")
+    files = trial_file_bytes(model, angle_deg, model_activations, duration_s=duration_s)
+    folder = Path(folder)
+    return {"controls": atomic_write_bytes(folder / f"{stem}_controls.sto", files["controls.sto"], durable=durable),
+            "motion": atomic_write_bytes(folder / f"{stem}_coordinates.mot", files["coordinates.mot"], durable=durable)}
+
+
+def trial_file_bytes(model, angle_deg: float, model_activations: Mapping[str, float], *,
+                     duration_s: float = 1.0) -> dict[str, bytes]:
+    """The two files of :func:`write_trial_files` as bytes, by the ending of their names:
+    ``{"controls.sto": ..., "coordinates.mot": ...}`` (the same arguments and errors, no file written)."""
+    angle = model.check_angle(angle_deg)
     if not isinstance(model_activations, Mapping):
         raise InputError("model_activations", "must be a mapping model muscle -> activation in [0, 1]")
     model_muscles = list(model.model_muscles)
@@ -236,8 +246,5 @@ def write_trial_files(model, angle_deg: float, model_activations: Mapping[str, f
         coordinates[hip] = model.hip_flexion_deg
     if ankle is not None and ankle != model.knee_coordinate:
         coordinates[ankle] = model.ankle_deg
-
-    folder = Path(folder)
-    controls_path = write_controls_sto(folder / f"{stem}_controls.sto", controls, duration_s=duration_s)
-    motion_path = write_coordinates_mot(folder / f"{stem}_coordinates.mot", coordinates, duration_s=duration_s)
-    return {"controls": controls_path, "motion": motion_path}
+    return {"controls.sto": _controls_text(controls, duration_s).encode("utf-8"),
+            "coordinates.mot": _coordinates_text(coordinates, duration_s).encode("utf-8")}

@@ -28,7 +28,6 @@ Units and what they depend on:
 
 from __future__ import annotations
 
-import tempfile
 import time
 import zlib
 from pathlib import Path
@@ -663,18 +662,20 @@ def rest_torque(model, angle_deg: float) -> float:
 
 def opensim_trial_files(model, angle_deg: float, activations: dict, *, target=None) -> dict[str, bytes]:
     """A trial's model-muscle activations (``controls.sto``) and knee angle (``coordinates.mot``)
-    as OpenSim files (:func:`synergysim.model.opensim_files.write_trial_files`), as bytes by the
+    as OpenSim files (:func:`synergysim.model.opensim_files.trial_file_bytes`), as bytes by the
     file name's ending (the run writes them as ``OUT/opensim/<stem>_<ending>``). With ``target``
-    ``(folder, stem)`` they are written there (once, atomically), else into a scratch folder."""
-    from synergysim.model.opensim_files import write_trial_files
+    ``(folder, stem)`` they are written there too, once, atomically and without the fsync: the
+    unit's cache entry holds the same bytes, and a later run into the folder compares each file
+    with them and rewrites one that differs (:func:`synergysim.study.pipeline._written`)."""
+    from synergysim._atomic import atomic_write_bytes
+    from synergysim.model.opensim_files import trial_file_bytes
 
+    files = trial_file_bytes(model, angle_deg, model.model_activations(activations))
     if target is not None:
         folder, stem = target
-        written = write_trial_files(model, angle_deg, model.model_activations(activations), folder, stem)
-        return {path.name.removeprefix(f"{stem}_"): path.read_bytes() for path in written.values()}
-    with tempfile.TemporaryDirectory(prefix="synergysim-trial-") as folder:
-        written = write_trial_files(model, angle_deg, model.model_activations(activations), folder, "trial")
-        return {path.name.removeprefix("trial_"): path.read_bytes() for path in written.values()}
+        for ending, data in files.items():
+            atomic_write_bytes(Path(folder) / f"{stem}_{ending}", data, durable=False)
+    return files
 
 
 def _run_seeds(evolve: dict, unit_id: str) -> list[int]:
