@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import pytest
 
 from synergysim.report import charts
 
@@ -66,3 +67,48 @@ def test_the_vendored_library_is_the_published_file_and_ships_as_package_data():
     pyproject = Path(__file__).resolve().parents[2] / "pyproject.toml"
     data = tomllib.loads(pyproject.read_text())["tool"]["setuptools"]["package-data"]["synergysim"]
     assert {"report/vendor/*", "report/charts.js"} <= set(data)
+
+
+def test_leg_chart_colours_each_muscle_by_activation_and_names_it_where_the_png_does():
+    """Known answer: coolwarm's ends are Moreland's (2009) blue (59, 76, 192) for 0 and red
+    (180, 4, 38) for 1; a name sits at draw_leg's place along its path (VL: 45 % of it, on the
+    anterior side of a thigh along +x, i.e. above it), a second name near it stacked further out."""
+    leg = {"subject": "p1", "knee_angle_deg": 0.0, "trial": 1, "muscle_torque_nm": 100.0, "counter_torque_nm": -5.0,
+           "geometry": {"angle_deg": 0.0, "joints": {"hip": [0.0, 0.0], "knee": [0.4, 0.0], "ankle": [0.8, 0.0]},
+                        "muscles": {"vas_lat_r": [[0.0, 0.05], [0.4, 0.05]], "rect_fem_r": [[0.0, 0.06], [0.3, 0.06]],
+                                    "semiten_r": [[0.0, -0.05], [0.5, -0.05]], "vas_int_r": [[0.1, 0.0], [0.4, 0.0]]},
+                        "activations": {"vas_lat_r": 1.0, "rect_fem_r": 0.5, "semiten_r": 0.0},
+                        "labels": {"vas_lat_r": "VL", "rect_fem_r": "VM", "semiten_r": "ST"}}}
+    chart = charts.leg_chart(leg)
+    muscles = {m["name"]: m for m in chart["muscles"]}
+    assert muscles["vas_lat_r"]["colour"] == "#b40426" and muscles["semiten_r"]["colour"] == "#3b4cc0"
+    assert muscles["vas_int_r"]["activation"] == 0.0 and muscles["vas_int_r"]["label"] is None  # unnamed, passive
+    np.testing.assert_allclose(muscles["vas_lat_r"]["anchor"], [0.18, 0.05])
+    assert muscles["vas_lat_r"]["normal"] == [0.0, 1.0] and muscles["vas_lat_r"]["offset"] == 11
+    np.testing.assert_allclose(muscles["rect_fem_r"]["anchor"], [0.21, 0.06])  # VM at 70 %, 3 cm from VL's
+    assert muscles["rect_fem_r"]["offset"] == 22  # on the same side: stacked one step further out
+    np.testing.assert_allclose(muscles["semiten_r"]["anchor"], [0.125, -0.05])
+    assert muscles["semiten_r"]["normal"] == [0.0, -1.0]  # posterior: below the thigh
+    assert chart["chain"] == [[0.0, 0.0], [0.4, 0.0], [0.8, 0.0]] and chart["counter_torque_nm"] == -5.0
+    assert chart["bed"] == [-0.6, pytest.approx(0.32), -0.12, -0.08]
+    assert chart["bar"][0] == "#3b4cc0" and chart["bar"][-1] == "#b40426"
+    assert charts.leg_chart(None) is None
+
+
+def test_leg_chart_names_the_muscles_where_draw_leg_does():
+    """The page's leg and the PNG's (:func:`synergysim.model.picture.draw_leg`) put each name at the
+    same point of its path."""
+    from synergysim.model.picture import draw_leg
+
+    leg = {"subject": "p1", "knee_angle_deg": 60.0, "trial": 2, "muscle_torque_nm": 80.0, "counter_torque_nm": 3.0,
+           "geometry": {"angle_deg": 60.0, "joints": {"hip": [0.0, 0.7], "knee": [0.42, 0.7], "ankle": [0.62, 0.35]},
+                        "muscles": {"vas_lat_r": [[0.2, 0.74], [0.3, 0.76], [0.44, 0.72]],
+                                    "vas_med_r": [[0.25, 0.73], [0.43, 0.71]],
+                                    "med_gas_r": [[0.4, 0.66], [0.5, 0.5], [0.6, 0.33]]},
+                        "activations": {"vas_lat_r": 0.9, "vas_med_r": 0.7, "med_gas_r": 0.2},
+                        "labels": {"vas_lat_r": "VL", "vas_med_r": "VM", "med_gas_r": "MG"}}}
+    chart = charts.leg_chart(leg)
+    figure = draw_leg(leg["geometry"], counter_torque_nm=3.0)
+    placed = {text.get_text(): text.xy for text in figure.axes[0].texts if hasattr(text, "xy")}
+    for muscle in chart["muscles"]:
+        np.testing.assert_allclose(muscle["anchor"], placed[muscle["label"]], rtol=1e-12)

@@ -43,7 +43,8 @@ def test_report_is_self_contained_with_every_section(run_with_a_failure):
     for key, title in SECTIONS:
         assert f'id="{key}"' in page and title in page
     images = re.findall(r'src="([^"]*)"', page)
-    assert images and all(s.startswith("data:") for s in images), [s[:40] for s in images if not s.startswith("data:")]
+    assert all(s.startswith("data:") for s in images), [s[:40] for s in images if not s.startswith("data:")]
+    assert 'data-chart="leg"' in page  # the leg picture, drawn by the page from leg_geometry.json
     # nothing fetched: the plotting library and the figures' data are in the page, with uPlot's licence
     assert "<script src" not in page and 'rel="stylesheet"' not in page
     assert "Copyright (c) 2022 Leon Sorokin" in page and 'id="synergysim-figure-data"' in page
@@ -115,7 +116,11 @@ READ_CHARTS = r"""new Promise(resolve => {
   setTimeout(() => resolve({
     charts: Object.fromEntries(Object.entries(window.synergysimCharts).map(([k, u]) => [k, u.data.map(a => Array.from(a))])),
     trials: Object.fromEntries(Object.entries(window.synergysimFigureData.localisation).map(([k, d]) => [k, d.trials])),
-    canvases: document.querySelectorAll("div.chart canvas").length}), 800);
+    canvases: document.querySelectorAll("div.chart canvas").length,
+    leg: [...document.querySelectorAll("svg.leg polyline[data-muscle]")].map(p => [p.dataset.muscle,
+      +p.dataset.activation, p.getAttribute("stroke"), p.getAttribute("points").split(" ").length]),
+    legLabels: [...document.querySelectorAll("svg.leg text[data-label]")].map(t => t.textContent),
+    legArrow: document.querySelectorAll("svg.leg path.counter-torque").length}), 800);
 }).then(page => interact().then(interaction => ({...page, interaction})));
 function interact() {  // hover a recording's first trial on the torque chart; zoom one localisation panel
   const charts = window.synergysimCharts, [torques] = Object.keys(charts).filter(k => k.startsWith("torques:")).sort();
@@ -183,6 +188,22 @@ def test_report_passes_the_browser_test(run_with_a_failure, tmp_path):
     assert legend["trial"] == f"{first['recording']} trial {first['trial']} ({first['knee_angle_deg']:g}°)"
     assert legend["model, active (N·m)"] == f"{float(first['active_torque_nm']):.4g}", legend
     assert interaction["zoomed"] == [[1.0, 2.5]] * 3
+    # the leg picture: every muscle path of leg_geometry.json, at its activation, in matplotlib's
+    # coolwarm (the PNG's colours), named by its channel, and the counter torque's arrow
+    from matplotlib import colormaps
+    from matplotlib.colors import to_hex
+
+    from synergysim.report import read_document
+
+    geometry = read_document(out, "leg_geometry")["geometry"]
+    activations = geometry["activations"]
+    assert [m for m, *_ in page["value"]["leg"]] == list(geometry["muscles"])
+    for muscle, activation, stroke, points in page["value"]["leg"]:
+        assert activation == activations.get(muscle, 0.0)
+        assert stroke == to_hex(colormaps["coolwarm"](float(activation)))  # a float: an int picks a table entry
+        assert points == len(geometry["muscles"][muscle])
+    assert sorted(page["value"]["legLabels"]) == sorted(geometry["labels"].values())
+    assert page["value"]["legArrow"] == 1
 
 
 def test_browser_check_catches_errors_and_broken_images(tmp_path):

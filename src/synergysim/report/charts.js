@@ -367,7 +367,80 @@
     }, [d.ranks].concat(d.vaf.map(function (v) { return v.vaf; })));
   }
 
-  var DRAW = {localisation: localisation, activations: activations, torques: torques, natural_vs_evolved: naturalVsEvolved,
+  // ---- the leg picture (the paper's Fig. 5): an SVG of the bones, each muscle's path coloured by
+  // its activation (coolwarm, as the PNG), the counter torque's arrow at the joint, to scale
+  function leg(el) {
+    var d = DATA.leg, NS = "http://www.w3.org/2000/svg";
+    var b = d.bounds, W = Math.min(760, width(el)), left = 10, top = 30, barW = 14, right = 80;
+    var k = Math.min((W - left - right) / (b[2] - b[0]), 460 / (b[3] - b[1]));
+    var H = top + (b[3] - b[1]) * k + 12, plotW = (b[2] - b[0]) * k;
+    function X(x) { return left + (x - b[0]) * k; }
+    function Y(y) { return top + (b[3] - y) * k; }
+    function node(name, attrs, parent, text) {
+      var n = document.createElementNS(NS, name);
+      Object.keys(attrs).forEach(function (a) { n.setAttribute(a, attrs[a]); });
+      if (text != null) n.textContent = text;
+      (parent || svg).appendChild(n);
+      return n;
+    }
+    function line(points) { return points.map(function (p) { return X(p[0]).toFixed(1) + "," + Y(p[1]).toFixed(1); }).join(" "); }
+    var svg = document.createElementNS(NS, "svg");
+    svg.setAttribute("class", "leg");
+    svg.setAttribute("width", W);
+    svg.setAttribute("height", H);
+    svg.setAttribute("viewBox", "0 0 " + W + " " + H);
+    svg.setAttribute("role", "img");
+    svg.setAttribute("aria-label", d.title);
+    var defs = node("defs", {});
+    var marker = node("marker", {id: "synergysim-leg-arrow", viewBox: "0 0 10 10", refX: 6, refY: 5, markerWidth: 5, markerHeight: 5,
+                                 orient: "auto"}, defs);
+    node("path", {d: "M0,0 L10,5 L0,10 z", fill: "gold"}, marker);
+    var gradient = node("linearGradient", {id: "synergysim-leg-bar", x1: 0, y1: 1, x2: 0, y2: 0}, defs);
+    d.bar.forEach(function (c, i) { node("stop", {offset: (i / (d.bar.length - 1)).toFixed(3), "stop-color": c}, gradient); });
+    node("text", {x: left + plotW / 2, y: 18, "text-anchor": "middle", "font-size": 13}, svg, d.title);
+    if (d.bed) node("rect", {x: X(d.bed[0]), y: Y(d.bed[3]), width: (d.bed[1] - d.bed[0]) * k, height: (d.bed[3] - d.bed[2]) * k, fill: "#d9d9d9"});
+    if (d.chain.length) {
+      node("polyline", {points: line(d.chain), fill: "none", stroke: "#737373", "stroke-width": 7, "stroke-linecap": "round", "stroke-linejoin": "round"});
+    }
+    d.muscles.forEach(function (m) {
+      var path = node("polyline", {points: line(m.points), fill: "none", stroke: m.colour, "stroke-width": m.label ? 3 : 1.8,
+                                   "stroke-linejoin": "round", "data-muscle": m.name, "data-activation": m.activation});
+      node("title", {}, path, m.name + (m.label ? " (" + m.label + ")" : "") + ": activation " + m.activation.toFixed(3));
+    });
+    d.chain.forEach(function (p) { node("circle", {cx: X(p[0]), cy: Y(p[1]), r: 4, fill: "#333"}); });
+    d.muscles.forEach(function (m) {
+      if (!m.label) return;
+      node("text", {x: X(m.anchor[0]) + m.normal[0] * m.offset * 1.33, y: Y(m.anchor[1]) - m.normal[1] * m.offset * 1.33,
+                    "text-anchor": "middle", "dominant-baseline": "central", "font-size": 12, "font-weight": "bold",
+                    fill: m.colour, "data-label": m.label}, svg, m.label);
+    });
+    var centre = d.joints.knee;
+    if (d.counter_torque_nm != null && centre) {
+      var R = 0.07 * k, cx = X(centre[0]), cy = Y(centre[1]);
+      function at(deg) { var r = deg * Math.PI / 180; return (cx + R * Math.cos(r)).toFixed(1) + "," + (cy - R * Math.sin(r)).toFixed(1); }
+      // positive flexes: the arrow from 200 deg to 340 deg under the joint (counter-clockwise in the
+      // leg's frame, clockwise-flag 0 on the page's y-down one), as the PNG
+      var forward = d.counter_torque_nm >= 0;
+      node("path", {d: "M" + at(forward ? 200 : 340) + " A" + R.toFixed(1) + "," + R.toFixed(1) + " 0 0 " + (forward ? 0 : 1) + " " + at(forward ? 340 : 200),
+                    fill: "none", stroke: "gold", "stroke-width": 3, "marker-end": "url(#synergysim-leg-arrow)", "class": "counter-torque"});
+      node("text", {x: left + plotW - 4, y: top + 14, "text-anchor": "end", "font-size": 12, fill: "darkgoldenrod"}, svg,
+           "counter torque at the " + d.joint + " (yellow arrow): " + d.counter_torque_nm.toFixed(1) + " N·m");
+    }
+    var barX = left + plotW + 18, barH = Math.max(60, (H - top - 12) * 0.8), barTop = top + (H - top - 12 - barH) / 2;
+    node("rect", {x: barX, y: barTop, width: barW, height: barH, fill: "url(#synergysim-leg-bar)", stroke: "#999", "stroke-width": 0.5});
+    [0, 0.5, 1].forEach(function (v) {
+      node("text", {x: barX + barW + 4, y: barTop + barH * (1 - v), "dominant-baseline": "central", "font-size": 11}, svg, String(v));
+    });
+    node("text", {x: barX + barW + 30, y: barTop + barH / 2, "text-anchor": "middle", "font-size": 11,
+                  transform: "rotate(-90 " + (barX + barW + 30) + " " + (barTop + barH / 2) + ")"}, svg, "activation");
+    el.appendChild(svg);
+    var note = document.createElement("p");
+    note.className = "note";
+    note.textContent = "To scale (10 cm = " + (0.1 * k).toFixed(0) + " px), in the model's ground frame; hover a muscle for its activation.";
+    el.appendChild(note);
+  }
+
+  var DRAW = {leg: leg, localisation: localisation, activations: activations, torques: torques, natural_vs_evolved: naturalVsEvolved,
               similarity: similarity, correlations: correlations, spectrum: spectrum, synergies: synergies};
 
   function draw(el) {

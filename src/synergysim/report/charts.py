@@ -15,6 +15,7 @@ curves as 32-bit floats, the spectrogram as a palette PNG of its dB values in 64
 from __future__ import annotations
 
 import base64
+import functools
 import io
 import json
 import math
@@ -23,7 +24,7 @@ from importlib import resources
 import numpy as np
 import pandas as pd
 
-__all__ = ["VENDOR", "chart_data", "chart_script", "localisation_chart", "page_json"]
+__all__ = ["VENDOR", "chart_data", "chart_script", "leg_chart", "localisation_chart", "page_json"]
 
 #: The vendored plotting library (uPlot 1.6.32, MIT, https://github.com/leeoniya/uPlot; from the
 #: npm registry's ``uplot-1.6.32.tgz``), its stylesheet and licence, in ``report/vendor/``.
@@ -64,19 +65,28 @@ def _b64(array: np.ndarray, dtype) -> str:
 PAGE_LEVELS = 64
 
 
+@functools.lru_cache(maxsize=None)
+def _palette(name: str, levels: int) -> tuple[int, ...]:
+    """``levels`` colours of matplotlib's colour map ``name`` at the middle of each step, as a
+    flat (r, g, b, ...) tuple of 0-255 (a PNG palette)."""
+    from matplotlib import colormaps
+
+    colours = colormaps[name]((np.arange(levels) + 0.5) / levels)[:, :3]
+    return tuple((colours * 255).round().astype(np.uint8).ravel().tolist())
+
+
 def _viridis_png(levels: np.ndarray) -> str:
     """``levels`` (uint8 0..255, rows = frequencies, low first) as a palette PNG of
-    :data:`PAGE_LEVELS` viridis colours, top row the highest frequency, base64."""
-    from matplotlib import colormaps
+    :data:`PAGE_LEVELS` viridis colours, top row the highest frequency, base64. zlib's level 1:
+    these images compress as small at 1 as at Pillow's default 6, in half the time."""
     from PIL import Image
 
     step = 256 // PAGE_LEVELS
     levels = (np.asarray(levels, np.uint8) // step).astype(np.uint8)
     image = Image.fromarray(levels[::-1], mode="P")
-    palette = (colormaps["viridis"]((np.arange(PAGE_LEVELS) + 0.5) / PAGE_LEVELS)[:, :3] * 255).round().astype(np.uint8)
-    image.putpalette(palette.ravel().tolist())
+    image.putpalette(list(_palette("viridis", PAGE_LEVELS)))
     buffer = io.BytesIO()
-    image.save(buffer, format="PNG")
+    image.save(buffer, format="PNG", compress_level=1)
     return base64.b64encode(buffer.getvalue()).decode("ascii")
 
 
@@ -279,10 +289,67 @@ def similarity_table(comparison: pd.DataFrame) -> pd.DataFrame:
            f"{share}_evolved": (f"{share}_evolved", "mean")}).reset_index()
 
 
-def chart_data(tables: dict, *, spectrum: dict | None, localisation: dict, labels: dict, config: dict) -> dict:
+def _hex(rgb) -> str:
+    return "#" + "".join(f"{int(round(float(c) * 255)):02x}" for c in rgb[:3])
+
+
+#: Colours of the leg picture's activation bar (matplotlib's coolwarm at these activations).
+LEG_BAR_STOPS = 11
+
+
+def leg_chart(leg: dict | None) -> dict | None:
+    """The leg picture (the paper's Fig. 5, :func:`synergysim.model.picture.draw_leg`'s) as the
+    page draws it (an SVG, ``charts.js``), from the run's ``leg_geometry.json``: the bones' chain
+    and joint centres, each muscle's path (m, ground frame) with its activation and colour
+    (matplotlib's coolwarm, blue 0 to red 1, as the PNG), the channel that names it and where
+    (draw_leg's anchor along the path and the segment's normal, stacked where names crowd), the
+    bed, the counter torque (N·m) and the title; ``None`` without a document."""
+    if not leg:
+        return None
+    from matplotlib import colormaps
+
+    from synergysim.model.picture import _LABEL_AT, _point_along, _segment_normal
+
+    geometry = leg["geometry"]
+    joints = {key: [float(v) for v in xy] for key, xy in geometry["joints"].items()}
+    values, labels = geometry.get("activations", {}), geometry.get("labels", {})
+    coolwarm = colormaps["coolwarm"]
+    muscles, placed = [], []
+    for name, points in geometry["muscles"].items():
+        points = np.asarray(points, dtype=float).reshape(-1, 2)
+        activation = float(values.get(name, 0.0))
+        label = labels.get(name)
+        muscle = {"name": str(name), "points": points.tolist(), "activation": activation,
+                  "colour": _hex(coolwarm(min(max(activation, 0.0), 1.0))), "label": label}
+        if label is not None:  # named beside its path, as draw_leg does
+            fraction, segment, side = _LABEL_AT.get(label, (0.5, "thigh", 1))
+            anchor, normal = _point_along(points, fraction), _segment_normal(joints, segment, side)
+            crowd = sum(1 for other, other_normal in placed
+                        if other_normal == tuple(normal) and np.linalg.norm(other - anchor) < 0.1)
+            placed.append((anchor, tuple(normal)))
+            muscle.update(anchor=[float(v) for v in anchor], normal=[float(v) for v in normal], offset=11 + 11 * crowd)
+        muscles.append(muscle)
+    chain = [joints[k] for k in ("hip", "knee", "ankle", "toe") if k in joints]
+    bed = None
+    if "hip" in joints and "knee" in joints and geometry.get("bed", True):
+        hip, knee = joints["hip"], joints["knee"]
+        bed = [hip[0] - 0.6, hip[0] + 0.8 * (knee[0] - hip[0]), hip[1] - 0.12, hip[1] - 0.08]
+    every = np.vstack([np.asarray(chain, float).reshape(-1, 2), *[np.asarray(m["points"]).reshape(-1, 2) for m in muscles]])
+    low, high = every.min(axis=0) - 0.12, every.max(axis=0) + 0.12
+    return {"title": f"subject {leg['subject']}, {leg['knee_angle_deg']:g}° trial {leg['trial']}: "
+                     f"muscle torque {leg['muscle_torque_nm']:.0f} N·m (the strongest trial)",
+            "joint": str(geometry.get("joint", "knee")), "joints": joints, "chain": chain, "muscles": muscles,
+            "bed": bed, "counter_torque_nm": _number(leg.get("counter_torque_nm")),
+            "bounds": [float(low[0]), float(low[1]), float(high[0]), float(high[1])],
+            "bar": [_hex(coolwarm(v)) for v in np.linspace(0.0, 1.0, LEG_BAR_STOPS)]}
+
+
+def chart_data(tables: dict, *, spectrum: dict | None, localisation: dict, labels: dict, config: dict,
+               leg: dict | None = None) -> dict:
     """The page's figure data: ``{"labels", "localisation": {recording: packed}, "activations",
-    "torques", "natural_vs_evolved", "similarity", "correlations", "spectrum", "synergies"}`` (a
-    figure without data is ``null``)."""
+    "torques", "natural_vs_evolved", "similarity", "correlations", "spectrum", "synergies",
+    "leg"}`` (a figure without data is ``null``; ``leg`` the run's ``leg_geometry.json``,
+    :func:`leg_chart`)."""
     empty = pd.DataFrame()
     get = lambda name: tables.get(name, empty)  # noqa: E731
     return {
@@ -296,6 +363,7 @@ def chart_data(tables: dict, *, spectrum: dict | None, localisation: dict, label
         "spectrum": spectrum_chart(spectrum),
         "synergies": synergies_chart(get("synergies"), tables.get("synergy_vaf"),
                                      (config.get("synergies") or {}).get("vaf_threshold")),
+        "leg": leg_chart(leg),
     }
 
 

@@ -4,9 +4,10 @@ The report reads only what the run wrote (tables, ``figures/`` with each recordi
 data, ``extras.json``, ``provenance.json``, ``leg_geometry.json``; see
 :mod:`synergysim.report.results`); it recomputes nothing, so ``write_report(out)`` can be run again
 on an old folder. Its charts (trial localisation, spectrum, activations, correlations, torques,
-natural vs evolved, similarity, synergies) are drawn by the reader's browser from the figures'
-data in the page (:mod:`synergysim.report.charts`, on the vendored uPlot); the leg picture and the
-calibration figure are embedded as PNG (the run's file when it wrote one, else drawn here).
+natural vs evolved, similarity, synergies, and the leg picture from ``leg_geometry.json``) are
+drawn by the reader's browser from the figures' data in the page (:mod:`synergysim.report.charts`,
+on the vendored uPlot; the leg as an SVG); the calibration and closed-loop figures are embedded as
+PNG (the run's file when it wrote one, else drawn here).
 Sections mirror the results of Feldotto et al. (2022).
 """
 
@@ -305,13 +306,14 @@ def write_report(out) -> Path:
     activations, torques, comparison = get("activations"), get("torques"), get("comparison")
     from synergysim.report import charts
     from synergysim.report.figure_data import read_localisation, read_npz
-    from synergysim.report.figures import leg_figure, task_labels
+    from synergysim.report.figures import task_labels
 
     stored = sorted((out / "figures" / "localisation").glob("*.npz")) if (out / "figures" / "localisation").exists() else []
     spectrum_path = out / "figures" / "spectrum.npz"
+    leg = read_document(out, "leg_geometry") or None if config.get("report", {}).get("leg_picture", True) else None
     figure_data = charts.chart_data(tables, spectrum=read_npz(spectrum_path) if spectrum_path.is_file() else None,
                                     localisation={path.stem.replace("__", "/"): read_localisation(path) for path in stored},
-                                    labels=task_labels(config), config=config)
+                                    labels=task_labels(config), config=config, leg=leg)
     body = []
     body.append("<h1>synergysim study report</h1>")
     body.append(f'<p class="note">Study <code>{html.escape(str(extras.get("study", provenance.get("study", ""))))}</code>, '
@@ -410,13 +412,9 @@ def write_report(out) -> Path:
     if "closed_loop_fit" in tables:  # the [closed_loop] stage's section, only when the run has it
         from synergysim.report.closed_loop_section import closed_loop_section
         body.append(closed_loop_section(out, tables, config, dpi=int(config.get("report", {}).get("dpi", 80))))
-    leg = (lambda: leg_figure(read_document(out, "leg_geometry") or None)) if config.get("report", {}).get("leg_picture", True) else None
-    dpi = int(config.get("report", {}).get("dpi", 80))
-    if joint == "knee":
-        body.append(f'<h2 id="leg">The leg</h2>{_figure(out, "leg", "leg picture", leg, dpi=dpi)}' + _muscle_map(provenance.get("model")))
-    else:  # another joint: the segment picture of the strongest trial, the model and its map
-        body.append(f'<h2 id="leg">The model</h2>{_figure(out, "leg", "segment picture", leg, dpi=dpi)}'
-                    + _muscle_map(provenance.get("model")))
+    # the leg picture (another joint: the segment picture) of the strongest trial, drawn by the page
+    heading = "The leg" if joint == "knee" else "The model"
+    body.append(f'<h2 id="leg">{heading}</h2>{_chart("leg", figure_data["leg"])}' + _muscle_map(provenance.get("model")))
     body.append('<h2 id="failures">Failures</h2>' + (
         '<p class="ok">None: every recording was read and analysed.</p>' if failures.empty else _table(failures, max_rows=1000)))
     versions = provenance.get("versions", {})
