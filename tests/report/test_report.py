@@ -306,3 +306,24 @@ def test_a_run_asked_for_png_writes_the_figures_drawn_from_what_it_stored(tmp_pa
     assert {p.relative_to(out).as_posix(): p.read_bytes() for p in again} == pngs
     page = (out / "report.html").read_text()
     assert 'href="figures/torques.png"' in page
+
+
+def test_tables_in_the_page_are_the_text_pandas_writes(run_with_a_failure):
+    """The report writes its tables a column at a time; the text is pandas' ``to_html`` of the same
+    frame, for the run's tables and for the values pandas prints in its own way (NaN and None,
+    infinities, negative zero, HTML characters, tabs and line ends, numbers in an object column)."""
+    import numpy as np
+    import pandas as pd
+
+    from synergysim.report import read_tables
+    from synergysim.report.html import _html_table
+
+    out, _ = run_with_a_failure
+    edges = pd.DataFrame({"text": ["x<&>\"'", None, "z\tq\nr\r"], "objects": pd.Series(["a", None, np.nan], dtype=object),
+                          "mixed": pd.Series([1, "a", None], dtype=object), "x": [-0.0, np.inf, np.nan],
+                          "small": [1e-7, 123456.0, 0.5], "n": [1, -2, 3], "flag": [True, False, True]})
+    frames = {**read_tables(out), "edges": edges}
+    assert len(frames) > 10
+    for name, frame in frames.items():
+        expected = frame.to_html(index=False, border=0, float_format="{:.3g}".format, na_rep="", escape=True)
+        assert _html_table(frame, "{:.3g}".format) == expected, name

@@ -222,10 +222,10 @@ def similarity_chart(similarity: pd.DataFrame) -> dict | None:
         return None
     angles = sorted(float(a) for a in similarity["knee_angle_deg"].unique())
     subjects = [str(s) for s in sorted(similarity["subject"].unique())]
-    series = {}
-    for column in ("cosine_mean", "pearson_mean"):
-        series[column] = [[_number(part.set_index("knee_angle_deg")[column].get(a)) for a in angles]
-                          for _, part in similarity.groupby("subject", sort=True)]
+    cells = similarity.set_index(["subject", "knee_angle_deg"])  # one row per subject and angle
+    series = {column: [_numbers(row) for row in cells[column].unstack("knee_angle_deg")
+                       .reindex(index=sorted(similarity["subject"].unique()), columns=angles).to_numpy()]
+              for column in ("cosine_mean", "pearson_mean")}
     return {"angles": angles, "subjects": subjects, **series}
 
 

@@ -99,11 +99,49 @@ def _figure_files(out: Path, folder: str | None) -> str:
     return f'<details><summary>Figure files ({len(files)})</summary><p class="note">{links}</p></details>'
 
 
+def _cells(column: pd.Series, float_format) -> list[str] | None:
+    """A column's cells as pandas' ``to_html(float_format=..., na_rep="", escape=True)`` writes
+    them (floats by ``float_format``, missing values empty, text HTML-escaped), or None for a
+    dtype left to pandas."""
+    kind = column.dtype.kind
+    values = column.tolist()
+    if kind == "f":
+        return ["" if v != v else float_format(v) for v in values]  # v != v: NaN
+    if kind in "iu":
+        return [str(v) for v in values]
+    if kind == "b":
+        return ["True" if v else "False" for v in values]
+    if kind == "O" or isinstance(column.dtype, pd.StringDtype):
+        if any(type(v) is not str for v in values if v is not None and v == v):
+            return None  # numbers, lists, ... in an object column: pandas' own printing
+        # as pandas: NaN empty, None named in an object column, tabs and line ends as \t \r \n
+        return ["None" if v is None else "" if v != v else html.escape(v.translate(_CONTROLS), quote=False)
+                for v in values]
+    return None
+
+
+_CONTROLS = str.maketrans({"\t": "\\t", "\n": "\\n", "\r": "\\r"})
+
+
+def _html_table(frame: pd.DataFrame, float_format) -> str:
+    """``frame.to_html(index=False, border=0, float_format=float_format, na_rep="", escape=True)``,
+    the same text, written a column at a time (pandas formats cell by cell: 25 times as long for
+    the thousands of cells of a study's tables); a column of another dtype is left to pandas."""
+    columns = [_cells(frame[name], float_format) for name in frame.columns]
+    if frame.columns.has_duplicates or any(c is None for c in columns) or not all(type(n) is str for n in frame.columns):
+        return frame.to_html(index=False, border=0, float_format=float_format, na_rep="", escape=True)
+    head = "".join(f"      <th>{html.escape(name, quote=False)}</th>\n" for name in frame.columns)
+    rows = "".join("    <tr>\n" + "".join(f"      <td>{cell}</td>\n" for cell in row) + "    </tr>\n"
+                   for row in zip(*columns))
+    return ('<table class="dataframe">\n  <thead>\n    <tr style="text-align: right;">\n' + head
+            + "    </tr>\n  </thead>\n  <tbody>\n" + rows + "  </tbody>\n</table>")
+
+
 def _table(frame: pd.DataFrame | None, *, max_rows: int = 60, float_format="{:.3g}".format) -> str:
     if frame is None or frame.empty:
         return '<p class="note">(empty)</p>'
     shown = frame.head(max_rows)
-    text = '<div class="scroll">' + shown.to_html(index=False, border=0, float_format=float_format, na_rep="", escape=True) + "</div>"
+    text = '<div class="scroll">' + _html_table(shown, float_format) + "</div>"
     if len(frame) > max_rows:
         text += f'<p class="note">first {max_rows} of {len(frame)} rows; the whole table is in the Parquet/CSV file.</p>'
     return text
