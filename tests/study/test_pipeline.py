@@ -118,10 +118,13 @@ def test_report_opens_in_a_browser(serial_run, tmp_path):
     if find_chromium() is None:
         pytest.skip("chromium is not installed (apt-get install chromium)")
     _, out = serial_run
-    page = check_page(out / "report.html", tmp_path / "report.png", evaluate="Object.keys(window.synergysimCharts)")
+    page = check_page(out / "report.html", tmp_path / "report.png",
+                      evaluate='[Object.keys(window.synergysimCharts), document.querySelectorAll("svg.leg polyline").length]')
     assert page["errors"] == []
-    assert page["images"] and all(image["naturalWidth"] > 0 for image in page["images"]), page["images"]
-    assert {"torques:p1", "activations:RF", "spectrum", "correlations", "synergies:vaf"} <= set(page["value"])
+    assert all(image["naturalWidth"] > 0 for image in page["images"]), page["images"]
+    charts, leg_lines = page["value"]
+    assert {"torques:p1", "activations:RF", "spectrum", "correlations", "synergies:vaf"} <= set(charts)
+    assert leg_lines > 7  # the leg picture (an SVG): its bones and muscle paths
     assert page["screenshot"].stat().st_size > 10_000
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import errno
 import os
+import struct
 
 import pandas as pd
 import pytest
@@ -99,3 +100,34 @@ def test_outputs_are_fsynced_and_cache_entries_are_checked_instead(tmp_path, mon
         entry.write_bytes(torn)
         assert cache.get("trial", "k1", unit="p1.csv#1") is store.UnitCache.MISSING
     assert len(cache.rejected) == 3
+
+
+def test_a_table_just_written_is_read_back_unparsed_while_the_file_holds_its_bytes(tmp_path, monkeypatch):
+    """The run's report reads the tables the run just wrote from memory, but only while each file
+    holds the very bytes written: bytes changed in place (same size, same file) are parsed again, a
+    file replaced by other valid content is that content."""
+    from synergysim.report import results
+
+    table = pd.DataFrame({"recording": ["a", "b", "c"], "torque_nm": [1.5, -2.25, 3.0], "trial": [1, 2, 3]})
+    store.write_table(tmp_path, "torques", table)
+    parsed = []
+    real = pd.read_parquet
+    monkeypatch.setattr(pd, "read_parquet", lambda *a, **k: (parsed.append(1), real(*a, **k))[1])
+    first = read_table(tmp_path, "torques")
+    pd.testing.assert_frame_equal(first, table)
+    first.loc[0, "torque_nm"] = 99.0  # a copy: the next read is not changed
+    pd.testing.assert_frame_equal(read_table(tmp_path, "torques"), table)
+    assert parsed == []
+    path = tmp_path / "torques.parquet"
+    data = path.read_bytes()
+    statistics = data.index(struct.pack("<d", -2.25))  # the column's minimum, in its page header (no CRC)
+    with open(path, "r+b") as stream:  # in place: the same file and size, other bytes
+        stream.seek(statistics)
+        stream.write(struct.pack("<d", -2.5))
+    pd.testing.assert_frame_equal(read_table(tmp_path, "torques"), table)  # parsed: the values are intact
+    assert parsed == [1]
+    other = table.assign(torque_nm=[7.0, 8.0, 9.0])
+    path.write_bytes(store.parquet_bytes(other))  # another writer's valid table
+    pd.testing.assert_frame_equal(read_table(tmp_path, "torques"), other)
+    store.write_table(tmp_path / "elsewhere", "torques", table)  # another folder's: this one's forgotten
+    assert [p.parent for p in results._WRITTEN] == [tmp_path / "elsewhere"]

@@ -8,6 +8,7 @@ without the study package, OpenSim or the recordings.
 from __future__ import annotations
 
 import hashlib
+import io
 import json
 from pathlib import Path
 
@@ -15,8 +16,8 @@ import pandas as pd
 
 from synergysim.errors import InputError
 
-__all__ = ["check_run_folder", "read_document", "read_table", "read_tables", "table_digest", "RUN_TABLES",
-           "DIGEST_KEY"]
+__all__ = ["check_run_folder", "read_document", "read_table", "read_tables", "remember_table", "table_digest",
+           "RUN_TABLES", "DIGEST_KEY"]
 
 #: The tables every finished run writes (the calibration and closed-loop tables only when it ran them).
 RUN_TABLES = ("recordings", "trials", "activations", "torques", "torque_muscles", "evolved", "comparison",
@@ -44,13 +45,30 @@ def _parquet_errors() -> tuple[type[BaseException], ...]:
     return (OSError, ValueError, TypeError, KeyError, IndexError, NotImplementedError, pyarrow.ArrowException)
 
 
+#: The tables this process last wrote into one run folder: path -> (the file's bytes, the table as
+#: read back from them), so that the run's report parses none of them again (:func:`read_table`:
+#: a file still holding exactly those bytes is that table). One folder's at a time.
+_WRITTEN: dict[Path, tuple[bytes, pd.DataFrame]] = {}
+
+
+def remember_table(path, data: bytes, frame: pd.DataFrame) -> None:
+    """Note that ``path`` was just written with ``data``, which read back as ``frame``
+    (:func:`synergysim.study.store.write_table`); the tables of another folder are forgotten."""
+    path = Path(path).absolute()
+    if any(other.parent != path.parent for other in _WRITTEN):
+        _WRITTEN.clear()
+    _WRITTEN[path] = (data, frame)
+
+
 def read_table(out, name: str) -> pd.DataFrame:
     """The table ``OUT/<name>.parquet`` of a run.
 
     :class:`~synergysim.errors.InputError` naming the file when it is missing or damaged: not a
     Parquet file, truncated, a page whose checksum fails, or a content that is not the one written
     (the sha256 the run stored in the file's metadata, :data:`DIGEST_KEY`; a table written before
-    it had one is read as it is).
+    it had one is read as it is). A file holding the very bytes this process wrote there last
+    (:func:`remember_table`) is not parsed again: the table read back from them when they were
+    written, a copy.
     """
     import pyarrow.parquet as pq
 
@@ -58,8 +76,12 @@ def read_table(out, name: str) -> pd.DataFrame:
     if not path.is_file():
         raise InputError(path, "no such table (the run folder lacks it: run the study again into it)")
     try:
-        frame = pd.read_parquet(path, page_checksum_verification=True)
-        stored = (pq.read_schema(path).metadata or {}).get(DIGEST_KEY)
+        data = path.read_bytes()
+        written = _WRITTEN.get(path.absolute())
+        if written is not None and written[0] == data:
+            return written[1].copy()
+        frame = pd.read_parquet(io.BytesIO(data), page_checksum_verification=True)
+        stored = (pq.read_schema(io.BytesIO(data)).metadata or {}).get(DIGEST_KEY)
     except _parquet_errors() as error:
         raise InputError(path, f"damaged: not a readable Parquet table ({type(error).__name__}: "
                                f"{str(error).splitlines()[0][:200] if str(error) else 'no detail'})") from None

@@ -110,25 +110,38 @@ def parquet_bytes(table: pd.DataFrame) -> bytes:
     """A table as Parquet bytes that can tell when they are damaged: each page with its CRC and the
     file's metadata with the sha256 of the content as read back
     (:func:`synergysim.report.results.table_digest`, under ``DIGEST_KEY``), which the report checks."""
+    return _parquet_bytes(table)[0]
+
+
+def _parquet_bytes(table: pd.DataFrame) -> tuple[bytes, pd.DataFrame]:
+    """(:func:`parquet_bytes`, the table as pandas reads those bytes back)."""
+    import pyarrow as pa
     import pyarrow.parquet as pq
 
     from synergysim.report.results import DIGEST_KEY, table_digest
 
+    arrow = pa.Table.from_pandas(table, preserve_index=False)  # what DataFrame.to_parquet(index=False) writes
     buffer = io.BytesIO()
-    table.to_parquet(buffer, index=False)
-    digest = table_digest(pd.read_parquet(io.BytesIO(buffer.getvalue())))
-    arrow = pq.read_table(io.BytesIO(buffer.getvalue()))
-    arrow = arrow.replace_schema_metadata({**(arrow.schema.metadata or {}), DIGEST_KEY: digest.encode("ascii")})
+    pq.write_table(arrow, buffer)
+    back = pd.read_parquet(io.BytesIO(buffer.getvalue()))
+    arrow = arrow.replace_schema_metadata({**(arrow.schema.metadata or {}),
+                                           DIGEST_KEY: table_digest(back).encode("ascii")})
     buffer = io.BytesIO()
     pq.write_table(arrow, buffer, write_page_checksum=True)
-    return buffer.getvalue()
+    return buffer.getvalue(), back
 
 
 def write_table(out, name: str, table: pd.DataFrame, *, csv_max_rows: int = CSV_MAX_ROWS) -> Path:
-    """Write ``OUT/<name>.parquet`` (:func:`parquet_bytes`) and ``OUT/<name>.csv`` when small, atomically."""
+    """Write ``OUT/<name>.parquet`` (:func:`parquet_bytes`) and ``OUT/<name>.csv`` when small,
+    atomically; the report of the run reads the table back from memory while the file holds these
+    bytes (:func:`synergysim.report.results.remember_table`)."""
+    from synergysim.report.results import remember_table
+
     out = Path(out)
     table = table.reset_index(drop=True)
-    path = atomic_write_bytes(out / f"{name}.parquet", parquet_bytes(table))
+    data, back = _parquet_bytes(table)
+    path = atomic_write_bytes(out / f"{name}.parquet", data)
+    remember_table(path, data, back)
     csv_path = out / f"{name}.csv"
     if len(table) <= csv_max_rows:
         atomic_write_text(csv_path, table.to_csv(index=False))
