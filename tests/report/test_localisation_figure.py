@@ -13,7 +13,7 @@ import pytest
 
 from synergysim.emg.trials import locate_recording_activity
 from synergysim.report.figure_data import envelope as _envelope
-from synergysim.report.figure_data import localisation_data, figure_data_npz, read_npz
+from synergysim.report.figure_data import _ENCODED, localisation_data, figure_data_npz, read_npz
 from synergysim.report.figures import figure_png, trial_localisation_figure
 
 
@@ -140,6 +140,7 @@ def test_the_stored_data_read_back_equal_and_small(localised, tmp_path):
     data = localisation_data(recording, localisation)
     path = tmp_path / "r.npz"
     path.write_bytes(figure_data_npz(data))
+    _ENCODED.clear()  # parsed (not the arrays this process encoded)
     back = read_npz(path)
     assert sorted(back) == sorted(data)
     for key, value in data.items():
@@ -162,3 +163,34 @@ def test_a_damaged_data_file_is_an_input_error_naming_it(tmp_path):
     with pytest.raises(InputError, match="damaged") as caught:
         read_npz(path)
     assert caught.value.source == str(path)
+
+
+def test_a_file_this_process_just_wrote_is_read_unparsed_and_the_same(localised, tmp_path, monkeypatch):
+    """The run's report reads the figure data the run just wrote from memory, while the file holds
+    the very bytes encoded: the same keys, values, dtypes and Python scalars as parsing gives; a
+    file with other bytes is parsed."""
+    recording, localisation = localised[1]
+    data = localisation_data(recording, localisation)
+    path = tmp_path / "r.npz"
+    path.write_bytes(figure_data_npz(data))
+    _ENCODED.clear()
+    parsed = read_npz(path)
+    path.write_bytes(figure_data_npz(data))
+    calls = []
+    real = np.load
+    monkeypatch.setattr(np, "load", lambda *a, **k: (calls.append(1), real(*a, **k))[1])
+    kept = read_npz(path)
+    assert calls == [] and sorted(kept) == sorted(parsed)
+    for key, value in parsed.items():
+        assert type(kept[key]) is type(value), key
+        if isinstance(value, np.ndarray):
+            assert kept[key].dtype == value.dtype and np.array_equal(kept[key], value), key
+        else:
+            assert kept[key] == value, key
+    kept["curve"][:] = 0  # a copy: the next read is not changed
+    assert np.array_equal(read_npz(path)["curve"], parsed["curve"]) and calls == []
+    other = dict(data, threshold=np.float64(data["threshold"] + 1))
+    _ENCODED.clear()
+    path.write_bytes(figure_data_npz(other))
+    _ENCODED.clear()
+    assert read_npz(path)["threshold"] == data["threshold"] + 1 and calls == [1]

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import io
 import zipfile
+from collections import OrderedDict
 from pathlib import Path
 
 import numpy as np
@@ -109,6 +110,14 @@ def localisation_file_name(recording: str) -> str:
     return recording.replace("/", "__") + ".npz"
 
 
+#: The figure data this process encoded last (:func:`figure_data_npz`): the ``.npz`` bytes -> the
+#: arrays as :func:`read_npz` gives them back, so that the run's report does not parse again a file
+#: the run just wrote (a file holding exactly these bytes). The oldest are forgotten beyond
+#: :data:`KEPT_BYTES` of files.
+_ENCODED: OrderedDict[bytes, dict] = OrderedDict()
+KEPT_BYTES = 64 << 20
+
+
 def figure_data_npz(data: dict) -> bytes:
     """``data`` (:func:`localisation_data`, or any dict of arrays) as ``.npz`` bytes (numeric and
     string arrays only: read back without pickle, :func:`read_npz`). Not compressed: zlib takes
@@ -119,20 +128,34 @@ def figure_data_npz(data: dict) -> bytes:
         if value.dtype.kind not in "biufU":
             raise TypeError(f"figure data {key!r}: {value.dtype} cannot be stored without pickle")
     np.savez(buffer, **arrays)
-    return buffer.getvalue()
+    encoded = buffer.getvalue()
+    _ENCODED[encoded] = _as_read({key: value.copy() for key, value in arrays.items()})
+    kept = sum(map(len, _ENCODED))
+    while kept > KEPT_BYTES and len(_ENCODED) > 1:
+        kept -= len(_ENCODED.popitem(last=False)[0])
+    return encoded
+
+
+def _as_read(arrays: dict) -> dict:
+    return {key: value.item() if value.ndim == 0 else value for key, value in arrays.items()}
 
 
 def read_npz(path) -> dict:
     """A figure data file (:func:`figure_data_npz`) as a dict of arrays (0-d arrays as Python
     scalars), read without pickle; :class:`~synergysim.errors.InputError` naming the file when it
-    is damaged."""
+    is damaged. A file holding the very bytes this process encoded lately is not parsed again
+    (the arrays encoded, copies)."""
     path = Path(path)
     try:
-        with np.load(path, allow_pickle=False) as members:
+        raw = path.read_bytes()
+        kept = _ENCODED.get(raw)
+        if kept is not None:
+            return {key: value.copy() if isinstance(value, np.ndarray) else value for key, value in kept.items()}
+        with np.load(io.BytesIO(raw), allow_pickle=False) as members:
             data = {key: members[key] for key in members.files}
     except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as error:
         raise InputError(path, f"damaged: not a readable figure data file ({type(error).__name__}: {error})") from None
-    return {key: value.item() if value.ndim == 0 else value for key, value in data.items()}
+    return _as_read(data)
 
 
 #: What every localisation data file holds (:func:`localisation_data`).
