@@ -75,3 +75,60 @@ def atomic_write_bytes(path, data: bytes, *, durable: bool = True) -> Path:
 def atomic_write_text(path, text: str) -> Path:
     """Write ``text`` (UTF-8) to ``path`` atomically; returns the path."""
     return atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def atomic_write_many(files, *, durable: bool = True) -> list[Path]:
+    """Write each ``(path, data)`` of ``files`` atomically, as :func:`atomic_write_bytes` does, in
+    three steps: every temporary file written, then every one fsync'ed at once (threads: the file
+    system commits them together, about the time of one fsync where one after the other takes one
+    each), then each renamed over its target. Each target keeps its old content until its
+    rename; a failure before the renames leaves every target as it was and removes the temporary
+    files (an OSError's ``filename`` names the target it was writing). Returns the paths, in order."""
+    files = [(Path(path), data) for path, data in files]
+    temporaries: list[str] = []
+    target = files[0][0] if files else None  # the file an error is about (its filename)
+    try:
+        for path, data in files:
+            target = path
+            path.parent.mkdir(parents=True, exist_ok=True)
+            handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+            temporaries.append(temporary)
+            with os.fdopen(handle, "wb") as stream:
+                os.chmod(temporary, FILE_MODE)
+                stream.write(data)
+        if durable:
+            target = files[0][0] if files else None
+            _fsync_all(temporaries)
+        for index, (path, _) in enumerate(files):
+            target = path
+            os.replace(temporaries[index], path)
+            temporaries[index] = ""
+    except BaseException as error:
+        if isinstance(error, OSError) and target is not None:
+            error.filename = str(target)  # the target, not a temporary file's name
+        for temporary in temporaries:
+            if temporary:
+                try:
+                    os.unlink(temporary)
+                except FileNotFoundError:
+                    pass
+        raise
+    return [path for path, _ in files]
+
+
+def _fsync_all(paths) -> None:
+    """fsync every file of ``paths``, at once from a few threads (one when there is one)."""
+    def sync(path):
+        handle = os.open(path, os.O_RDONLY)
+        try:
+            os.fsync(handle)
+        finally:
+            os.close(handle)
+
+    if len(paths) == 1:
+        sync(paths[0])
+        return
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=min(8, len(paths))) as pool:
+        list(pool.map(sync, paths))

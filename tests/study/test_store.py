@@ -131,3 +131,35 @@ def test_a_table_just_written_is_read_back_unparsed_while_the_file_holds_its_byt
     pd.testing.assert_frame_equal(read_table(tmp_path, "torques"), other)
     store.write_table(tmp_path / "elsewhere", "torques", table)  # another folder's: this one's forgotten
     assert [p.parent for p in results._WRITTEN] == [tmp_path / "elsewhere"]
+
+
+def test_tables_reach_the_disk_together_before_any_replaces_its_old_file(tmp_path, monkeypatch):
+    """write_tables: every file (Parquet and CSV) fsync'ed before the first rename, each written
+    once; a rename that fails leaves that table's old file and names it."""
+    import synergysim._atomic as atomic
+
+    events = []
+    real_fsync, real_replace = os.fsync, os.replace
+    monkeypatch.setattr(os, "fsync", lambda fd: (events.append("fsync"), real_fsync(fd)))
+    monkeypatch.setattr(atomic.os, "replace", lambda a, b: (events.append(("replace", os.path.basename(b))), real_replace(a, b)))
+    tables = {"torques": pd.DataFrame({"torque_nm": [1.0, 2.0]}), "trials": pd.DataFrame({"trial": [1, 2, 3]})}
+    paths = store.write_tables(tmp_path, tables)
+    assert [p.name for p in paths] == ["torques.parquet", "trials.parquet"]
+    assert events[:4] == ["fsync"] * 4
+    assert events[4:] == [("replace", n) for n in ("torques.parquet", "torques.csv", "trials.parquet", "trials.csv")]
+    for name, table in tables.items():
+        pd.testing.assert_frame_equal(read_table(tmp_path, name), table)
+        pd.testing.assert_frame_equal(pd.read_csv(tmp_path / f"{name}.csv"), table)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["torques.csv", "torques.parquet", "trials.csv", "trials.parquet"]
+
+    def full(source, destination):
+        if str(destination).endswith("trials.parquet"):
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real_replace(source, destination)
+
+    monkeypatch.setattr(atomic.os, "replace", full)
+    with pytest.raises(InputError) as caught:
+        store.write_tables(tmp_path, {"trials": pd.DataFrame({"trial": [7]})})
+    assert caught.value.source == str(tmp_path / "trials.parquet") and "the disk is full" in caught.value.reason
+    pd.testing.assert_frame_equal(read_table(tmp_path, "trials"), tables["trials"])
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["torques.csv", "torques.parquet", "trials.csv", "trials.parquet"]

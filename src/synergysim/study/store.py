@@ -52,7 +52,7 @@ TABLES = RUN_TABLES
 
 
 __all__ = ["atomic_write_bytes", "atomic_write_text", "atomic_write_json", "file_sha256", "text_sha256",
-           "write_table", "parquet_bytes", "write_cause", "UnitCache", "CacheEntryError", "entry_bytes", "read_entry",
+           "write_table", "write_tables", "parquet_bytes", "write_cause", "UnitCache", "CacheEntryError", "entry_bytes", "read_entry",
            "check_cacheable",
            "CACHED_TYPES", "TABLES", "CSV_MAX_ROWS"]
 
@@ -137,17 +137,35 @@ def write_table(out, name: str, table: pd.DataFrame, *, csv_max_rows: int = CSV_
     bytes (:func:`synergysim.report.results.remember_table`)."""
     from synergysim.report.results import remember_table
 
+    return write_tables(out, {name: table}, csv_max_rows=csv_max_rows)[0]
+
+
+def write_tables(out, tables: dict, *, csv_max_rows: int = CSV_MAX_ROWS) -> list[Path]:
+    """:func:`write_table` of each ``name -> table`` of ``tables``, their files fsync'ed together
+    (:func:`synergysim._atomic.atomic_write_many`: each replaces its old one after every file is on
+    the disk); the Parquet files' paths, in order."""
+    from synergysim.report.results import remember_table
+
     out = Path(out)
-    table = table.reset_index(drop=True)
-    data, back = _parquet_bytes(table)
-    path = atomic_write_bytes(out / f"{name}.parquet", data)
-    remember_table(path, data, back)
-    csv_path = out / f"{name}.csv"
-    if len(table) <= csv_max_rows:
-        atomic_write_text(csv_path, table.to_csv(index=False))
-    elif csv_path.exists():
-        csv_path.unlink()
-    return path
+    files, kept, stale = [], [], []
+    for name, table in tables.items():
+        table = table.reset_index(drop=True)
+        data, back = _parquet_bytes(table)
+        files.append((out / f"{name}.parquet", data))
+        kept.append((out / f"{name}.parquet", data, back))
+        if len(table) <= csv_max_rows:
+            files.append((out / f"{name}.csv", table.to_csv(index=False).encode("utf-8")))
+        else:
+            stale.append(out / f"{name}.csv")
+    try:
+        _atomic.atomic_write_many(files)
+    except OSError as error:
+        raise InputError(error.filename or out, f"cannot write: {write_cause(error)}") from None
+    for path, data, back in kept:
+        remember_table(path, data, back)
+    for path in stale:
+        path.unlink(missing_ok=True)
+    return [path for path, _, _ in kept]
 
 
 # ------------------------------------------------------------------------------ the unit cache
