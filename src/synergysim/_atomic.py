@@ -2,7 +2,8 @@
 
 A process killed at any moment leaves either the old file or the new one, never a half-written
 one (the rename is atomic on POSIX and Windows within one file system). Shared by the synthetic
-study generator and the study's results store.
+study generator and the study's results store; :func:`atomic_write_many` writes several files so,
+their fsyncs at once.
 
 >>> import tempfile, pathlib
 >>> target = pathlib.Path(tempfile.mkdtemp()) / "a.txt"
@@ -86,7 +87,7 @@ def atomic_write_many(files, *, durable: bool = True) -> list[Path]:
     files (an OSError's ``filename`` names the target it was writing). Returns the paths, in order."""
     files = [(Path(path), data) for path, data in files]
     temporaries: list[str] = []
-    target = files[0][0] if files else None  # the file an error is about (its filename)
+    target = None  # the file an error is about (its filename): the one being written or renamed
     try:
         for path, data in files:
             target = path
@@ -97,7 +98,7 @@ def atomic_write_many(files, *, durable: bool = True) -> list[Path]:
                 os.chmod(temporary, FILE_MODE)
                 stream.write(data)
         if durable:
-            target = files[0][0] if files else None
+            target = files[0][0] if files else None  # one of them could not be synced
             _fsync_all(temporaries)
         for index, (path, _) in enumerate(files):
             target = path

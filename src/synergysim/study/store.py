@@ -52,8 +52,8 @@ TABLES = RUN_TABLES
 
 
 __all__ = ["atomic_write_bytes", "atomic_write_text", "atomic_write_json", "file_sha256", "text_sha256",
-           "write_table", "write_tables", "parquet_bytes", "write_cause", "UnitCache", "CacheEntryError", "entry_bytes", "read_entry",
-           "check_cacheable",
+           "write_table", "write_tables", "parquet_bytes", "write_cause", "UnitCache", "CacheEntryError", "entry_bytes",
+           "read_entry", "check_cacheable",
            "CACHED_TYPES", "TABLES", "CSV_MAX_ROWS"]
 
 #: The cause of a failed write, in words, by errno (the wording of the CLI's ``--out`` tables).
@@ -135,8 +135,6 @@ def write_table(out, name: str, table: pd.DataFrame, *, csv_max_rows: int = CSV_
     """Write ``OUT/<name>.parquet`` (:func:`parquet_bytes`) and ``OUT/<name>.csv`` when small,
     atomically; the report of the run reads the table back from memory while the file holds these
     bytes (:func:`synergysim.report.results.remember_table`)."""
-    from synergysim.report.results import remember_table
-
     return write_tables(out, {name: table}, csv_max_rows=csv_max_rows)[0]
 
 
