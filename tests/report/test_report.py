@@ -321,7 +321,8 @@ def test_tables_in_the_page_are_the_text_pandas_writes(run_with_a_failure):
     out, _ = run_with_a_failure
     edges = pd.DataFrame({"text": ["x<&>\"'", None, "z\tq\nr\r"], "objects": pd.Series(["a", None, np.nan], dtype=object),
                           "mixed": pd.Series([1, "a", None], dtype=object), "x": [-0.0, np.inf, np.nan],
-                          "small": [1e-7, 123456.0, 0.5], "n": [1, -2, 3], "flag": [True, False, True]})
+                          "small": [1e-7, 123456.0, 0.5], "n": [1, -2, 3], "flag": [True, False, True],
+                          "na": pd.Series(["a", pd.NA, "c"], dtype="string[python]")})
     frames = {**read_tables(out), "edges": edges}
     assert len(frames) > 10
     for name, frame in frames.items():

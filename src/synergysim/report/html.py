@@ -112,11 +112,12 @@ def _cells(column: pd.Series, float_format) -> list[str] | None:
     if kind == "b":
         return ["True" if v else "False" for v in values]
     if kind == "O" or isinstance(column.dtype, pd.StringDtype):
-        if any(type(v) is not str for v in values if v is not None and v == v):
-            return None  # numbers, lists, ... in an object column: pandas' own printing
+        missing = column.isna().tolist()
+        if any(type(v) is not (float if gap else str) and not (gap and v is None) for v, gap in zip(values, missing)):
+            return None  # numbers, lists, pd.NA, ... in a text column: pandas' own printing
         # as pandas: NaN empty, None named in an object column, tabs and line ends as \t \r \n
-        return ["None" if v is None else "" if v != v else html.escape(v.translate(_CONTROLS), quote=False)
-                for v in values]
+        return ["None" if v is None else "" if gap else html.escape(v.translate(_CONTROLS), quote=False)
+                for v, gap in zip(values, missing)]
     return None
 
 
