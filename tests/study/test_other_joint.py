@@ -51,7 +51,7 @@ def test_the_ankle_study_runs_end_to_end(ankle_run):
     assert sorted(set(pd.read_parquet(out / "recordings.parquet")["ankle_angle_deg"])) == [-30.0, 10.0]
     report = (out / "report.html").read_text()
     assert "Ankle torque per trial" in report and "plantarflexion torque positive" in report
-    assert '<img src="data:image/png;base64,' in report and 'alt="segment picture"' in report  # of the strongest trial
+    assert 'data-chart="leg" data-key="segment picture"' in report  # of the strongest trial, drawn by the page
 
 
 def test_trial_torques_equal_the_torque_command(ankle_run):

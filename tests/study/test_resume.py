@@ -80,7 +80,7 @@ def test_killed_run_resumes_without_redoing_finished_units(small_study, test_con
 
     # a changed option of a late stage reuses every unit; one of the trial stage redoes only trials
     changed = tmp_path / "changed.toml"
-    assert 'alt="leg picture"' in (out / "report.html").read_text()
+    assert 'data-key="leg picture"' in (out / "report.html").read_text()  # drawn by the page
     changed.write_text(test_config.read_text().replace("[report]", "[report]\nleg_picture = false")
                        + "\n[submaximal]\nratio = 0.5\n")
     rerun = _run(study, "--out", out, "--config", changed, "--resume")
@@ -90,7 +90,7 @@ def test_killed_run_resumes_without_redoing_finished_units(small_study, test_con
     assert units["analyses"] == {"computed": {"study"}}
     assert not pd.read_parquet(out / "submaximal.parquet")["submaximal"].any()  # nothing is below half
     assert not (out / "figures" / "leg.png").exists()  # no figure of an earlier run stays behind
-    assert 'alt="leg picture"' not in (out / "report.html").read_text()
+    assert 'data-key="leg picture"' not in (out / "report.html").read_text()
 
     changed.write_text(test_config.read_text() + "\n[evolve]\nseed = 7\n")
     rerun = _run(study, "--out", out, "--config", changed, "--resume")

@@ -452,8 +452,9 @@ def write_report(out) -> Path:
         from synergysim.report.closed_loop_section import closed_loop_section
         body.append(closed_loop_section(out, tables, config, dpi=int(config.get("report", {}).get("dpi", 80))))
     # the leg picture (another joint: the segment picture) of the strongest trial, drawn by the page
-    heading = "The leg" if joint == "knee" else "The model"
-    body.append(f'<h2 id="leg">{heading}</h2>{_chart("leg", figure_data["leg"])}' + _muscle_map(provenance.get("model")))
+    heading, picture = ("The leg", "leg picture") if joint == "knee" else ("The model", "segment picture")
+    body.append(f'<h2 id="leg">{heading}</h2>{_chart("leg", figure_data["leg"], picture)}'
+                + _muscle_map(provenance.get("model")))
     body.append('<h2 id="failures">Failures</h2>' + (
         '<p class="ok">None: every recording was read and analysed.</p>' if failures.empty else _table(failures, max_rows=1000)))
     versions = provenance.get("versions", {})
