@@ -4,9 +4,10 @@ The report reads only what the run wrote (tables, ``figures/`` with each recordi
 data, ``extras.json``, ``provenance.json``, ``leg_geometry.json``; see
 :mod:`synergysim.report.results`); it recomputes nothing, so ``write_report(out)`` can be run again
 on an old folder. Its charts (trial localisation, spectrum, activations, correlations, torques,
-natural vs evolved, similarity, synergies) are drawn by the reader's browser from the figures'
-data in the page (:mod:`synergysim.report.charts`, on the vendored uPlot); the leg picture and the
-calibration figure are embedded as PNG (the run's file when it wrote one, else drawn here).
+natural vs evolved, similarity, synergies, and the leg picture from ``leg_geometry.json``) are
+drawn by the reader's browser from the figures' data in the page (:mod:`synergysim.report.charts`,
+on the vendored uPlot; the leg as an SVG); the calibration and closed-loop figures are embedded as
+PNG (the run's file when it wrote one, else drawn here).
 Sections mirror the results of Feldotto et al. (2022).
 """
 
@@ -98,11 +99,50 @@ def _figure_files(out: Path, folder: str | None) -> str:
     return f'<details><summary>Figure files ({len(files)})</summary><p class="note">{links}</p></details>'
 
 
+def _cells(column: pd.Series, float_format) -> list[str] | None:
+    """A column's cells as pandas' ``to_html(float_format=..., na_rep="", escape=True)`` writes
+    them (floats by ``float_format``, missing values empty, text HTML-escaped), or None for a
+    dtype left to pandas."""
+    kind = column.dtype.kind
+    values = column.tolist()
+    if kind == "f":
+        return ["" if v != v else float_format(v) for v in values]  # v != v: NaN
+    if kind in "iu":
+        return [str(v) for v in values]
+    if kind == "b":
+        return ["True" if v else "False" for v in values]
+    if kind == "O" or isinstance(column.dtype, pd.StringDtype):
+        missing = column.isna().tolist()
+        if any(type(v) is not (float if gap else str) and not (gap and v is None) for v, gap in zip(values, missing)):
+            return None  # numbers, lists, pd.NA, ... in a text column: pandas' own printing
+        # as pandas: NaN empty, None named in an object column, tabs and line ends as \t \r \n
+        return ["None" if v is None else "" if gap else html.escape(v.translate(_CONTROLS), quote=False)
+                for v, gap in zip(values, missing)]
+    return None
+
+
+_CONTROLS = str.maketrans({"\t": "\\t", "\n": "\\n", "\r": "\\r"})
+
+
+def _html_table(frame: pd.DataFrame, float_format) -> str:
+    """``frame.to_html(index=False, border=0, float_format=float_format, na_rep="", escape=True)``,
+    the same text, written a column at a time (pandas formats cell by cell: 25 times as long for
+    the thousands of cells of a study's tables); a column of another dtype is left to pandas."""
+    columns = [_cells(frame[name], float_format) for name in frame.columns]
+    if frame.columns.has_duplicates or any(c is None for c in columns) or not all(type(n) is str for n in frame.columns):
+        return frame.to_html(index=False, border=0, float_format=float_format, na_rep="", escape=True)
+    head = "".join(f"      <th>{html.escape(name, quote=False)}</th>\n" for name in frame.columns)
+    rows = "".join("    <tr>\n" + "".join(f"      <td>{cell}</td>\n" for cell in row) + "    </tr>\n"
+                   for row in zip(*columns))
+    return ('<table class="dataframe">\n  <thead>\n    <tr style="text-align: right;">\n' + head
+            + "    </tr>\n  </thead>\n  <tbody>\n" + rows + "  </tbody>\n</table>")
+
+
 def _table(frame: pd.DataFrame | None, *, max_rows: int = 60, float_format="{:.3g}".format) -> str:
     if frame is None or frame.empty:
         return '<p class="note">(empty)</p>'
     shown = frame.head(max_rows)
-    text = '<div class="scroll">' + shown.to_html(index=False, border=0, float_format=float_format, na_rep="", escape=True) + "</div>"
+    text = '<div class="scroll">' + _html_table(shown, float_format) + "</div>"
     if len(frame) > max_rows:
         text += f'<p class="note">first {max_rows} of {len(frame)} rows; the whole table is in the Parquet/CSV file.</p>'
     return text
@@ -305,13 +345,14 @@ def write_report(out) -> Path:
     activations, torques, comparison = get("activations"), get("torques"), get("comparison")
     from synergysim.report import charts
     from synergysim.report.figure_data import read_localisation, read_npz
-    from synergysim.report.figures import leg_figure, task_labels
+    from synergysim.report.figures import task_labels
 
     stored = sorted((out / "figures" / "localisation").glob("*.npz")) if (out / "figures" / "localisation").exists() else []
     spectrum_path = out / "figures" / "spectrum.npz"
+    leg = read_document(out, "leg_geometry") or None if config.get("report", {}).get("leg_picture", True) else None
     figure_data = charts.chart_data(tables, spectrum=read_npz(spectrum_path) if spectrum_path.is_file() else None,
                                     localisation={path.stem.replace("__", "/"): read_localisation(path) for path in stored},
-                                    labels=task_labels(config), config=config)
+                                    labels=task_labels(config), config=config, leg=leg)
     body = []
     body.append("<h1>synergysim study report</h1>")
     body.append(f'<p class="note">Study <code>{html.escape(str(extras.get("study", provenance.get("study", ""))))}</code>, '
@@ -410,13 +451,10 @@ def write_report(out) -> Path:
     if "closed_loop_fit" in tables:  # the [closed_loop] stage's section, only when the run has it
         from synergysim.report.closed_loop_section import closed_loop_section
         body.append(closed_loop_section(out, tables, config, dpi=int(config.get("report", {}).get("dpi", 80))))
-    leg = (lambda: leg_figure(read_document(out, "leg_geometry") or None)) if config.get("report", {}).get("leg_picture", True) else None
-    dpi = int(config.get("report", {}).get("dpi", 80))
-    if joint == "knee":
-        body.append(f'<h2 id="leg">The leg</h2>{_figure(out, "leg", "leg picture", leg, dpi=dpi)}' + _muscle_map(provenance.get("model")))
-    else:  # another joint: the segment picture of the strongest trial, the model and its map
-        body.append(f'<h2 id="leg">The model</h2>{_figure(out, "leg", "segment picture", leg, dpi=dpi)}'
-                    + _muscle_map(provenance.get("model")))
+    # the leg picture (another joint: the segment picture) of the strongest trial, drawn by the page
+    heading, picture = ("The leg", "leg picture") if joint == "knee" else ("The model", "segment picture")
+    body.append(f'<h2 id="leg">{heading}</h2>{_chart("leg", figure_data["leg"], picture)}'
+                + _muscle_map(provenance.get("model")))
     body.append('<h2 id="failures">Failures</h2>' + (
         '<p class="ok">None: every recording was read and analysed.</p>' if failures.empty else _table(failures, max_rows=1000)))
     versions = provenance.get("versions", {})

@@ -52,8 +52,8 @@ TABLES = RUN_TABLES
 
 
 __all__ = ["atomic_write_bytes", "atomic_write_text", "atomic_write_json", "file_sha256", "text_sha256",
-           "write_table", "parquet_bytes", "write_cause", "UnitCache", "CacheEntryError", "entry_bytes", "read_entry",
-           "check_cacheable",
+           "write_table", "write_tables", "parquet_bytes", "write_cause", "UnitCache", "CacheEntryError", "entry_bytes",
+           "read_entry", "check_cacheable",
            "CACHED_TYPES", "TABLES", "CSV_MAX_ROWS"]
 
 #: The cause of a failed write, in words, by errno (the wording of the CLI's ``--out`` tables).
@@ -110,31 +110,60 @@ def parquet_bytes(table: pd.DataFrame) -> bytes:
     """A table as Parquet bytes that can tell when they are damaged: each page with its CRC and the
     file's metadata with the sha256 of the content as read back
     (:func:`synergysim.report.results.table_digest`, under ``DIGEST_KEY``), which the report checks."""
+    return _parquet_bytes(table)[0]
+
+
+def _parquet_bytes(table: pd.DataFrame) -> tuple[bytes, pd.DataFrame]:
+    """(:func:`parquet_bytes`, the table as pandas reads those bytes back)."""
+    import pyarrow as pa
     import pyarrow.parquet as pq
 
     from synergysim.report.results import DIGEST_KEY, table_digest
 
+    arrow = pa.Table.from_pandas(table, preserve_index=False)  # what DataFrame.to_parquet(index=False) writes
     buffer = io.BytesIO()
-    table.to_parquet(buffer, index=False)
-    digest = table_digest(pd.read_parquet(io.BytesIO(buffer.getvalue())))
-    arrow = pq.read_table(io.BytesIO(buffer.getvalue()))
-    arrow = arrow.replace_schema_metadata({**(arrow.schema.metadata or {}), DIGEST_KEY: digest.encode("ascii")})
+    pq.write_table(arrow, buffer)
+    back = pd.read_parquet(io.BytesIO(buffer.getvalue()))
+    arrow = arrow.replace_schema_metadata({**(arrow.schema.metadata or {}),
+                                           DIGEST_KEY: table_digest(back).encode("ascii")})
     buffer = io.BytesIO()
     pq.write_table(arrow, buffer, write_page_checksum=True)
-    return buffer.getvalue()
+    return buffer.getvalue(), back
 
 
 def write_table(out, name: str, table: pd.DataFrame, *, csv_max_rows: int = CSV_MAX_ROWS) -> Path:
-    """Write ``OUT/<name>.parquet`` (:func:`parquet_bytes`) and ``OUT/<name>.csv`` when small, atomically."""
+    """Write ``OUT/<name>.parquet`` (:func:`parquet_bytes`) and ``OUT/<name>.csv`` when small,
+    atomically; the report of the run reads the table back from memory while the file holds these
+    bytes (:func:`synergysim.report.results.remember_table`)."""
+    return write_tables(out, {name: table}, csv_max_rows=csv_max_rows)[0]
+
+
+def write_tables(out, tables: dict, *, csv_max_rows: int = CSV_MAX_ROWS) -> list[Path]:
+    """:func:`write_table` of each ``name -> table`` of ``tables``, their files fsync'ed together
+    (:func:`synergysim._atomic.atomic_write_many`: each replaces its old one after every file is on
+    the disk); the Parquet files' paths, in order."""
+    from synergysim.report.results import remember_table
+
     out = Path(out)
-    table = table.reset_index(drop=True)
-    path = atomic_write_bytes(out / f"{name}.parquet", parquet_bytes(table))
-    csv_path = out / f"{name}.csv"
-    if len(table) <= csv_max_rows:
-        atomic_write_text(csv_path, table.to_csv(index=False))
-    elif csv_path.exists():
-        csv_path.unlink()
-    return path
+    files, kept, stale = [], [], []
+    for name, table in tables.items():
+        table = table.reset_index(drop=True)
+        data, back = _parquet_bytes(table)
+        files.append((out / f"{name}.parquet", data))
+        kept.append((out / f"{name}.parquet", data, back))
+        if len(table) <= csv_max_rows:
+            files.append((out / f"{name}.csv", table.to_csv(index=False).encode("utf-8")))
+        else:
+            stale.append(out / f"{name}.csv")
+    try:
+        _atomic.atomic_write_many(files)
+    except OSError as error:
+        raise InputError(error.filename or out, f"cannot write: {write_cause(error)}") from None
+    for path, data, back in kept:
+        remember_table(path, data, back)
+    for path in stale:
+        path.unlink(missing_ok=True)
+    return [path for path, _, _ in kept]
 
 
 # ------------------------------------------------------------------------------ the unit cache
