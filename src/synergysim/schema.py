@@ -248,7 +248,7 @@ _SCHEMA: tuple[Key, ...] = (
        also=("auto",)),
     # ------------------------------------------------------------------------------ report
     _k("report", "localisation_figures", "int", 4, "recordings whose trial-localisation figure is open in the report (the rest drawn when opened)", low=0),
-    _k("report", "dpi", "int", 80, "resolution of the PNG figures: the leg and calibration pictures in the report, and the files of figures = png (dots per inch)", low=10, high=600),
+    _k("report", "dpi", "int", 80, "resolution of the PNG figures: the calibration and closed-loop pictures in the report, and the files of figures = png (dots per inch)", low=10, high=600),
     _k("report", "leg_picture", "bool", True, "draw the leg at the strongest trial"),
     _k("report", "figures", "str", "browser",
        "how the figures are made: drawn by the reader's browser from the run's data (browser), or also written as files (png, svg)",
