@@ -79,6 +79,44 @@ def sunk_group(group_function, sink: UnitSink, members: list, arguments: list) -
     return [sink(unit_id, key, value) for (unit_id, key), value in zip(members, values)]
 
 
+class Deferred:
+    """A result computed when first asked for (:meth:`result`), in this process."""
+
+    def __init__(self, function, args):
+        self._function, self._args = function, args
+        self._value, self._done = None, False
+
+    def result(self):
+        if not self._done:
+            self._value, self._done = self._function(*self._args), True
+            self._function = self._args = None
+        return self._value
+
+
+class Submitted:
+    """A result computed on a Dask worker (:meth:`DaskExecutor.later`); a worker lost on the way
+    (killed, its connection closed) and it is computed in this process instead. The function's own
+    exception (a bug) is raised by :meth:`result`."""
+
+    def __init__(self, future, function, args):
+        self._future, self._local = future, Deferred(function, args)
+
+    def result(self):
+        from concurrent.futures import CancelledError
+
+        from distributed.comm.core import CommClosedError
+        from distributed.scheduler import KilledWorker
+
+        if self._future is not None:
+            try:
+                value = self._future.result()
+                self._local = Deferred(lambda: value, ())
+            except (KilledWorker, CancelledError, CommClosedError):
+                pass
+            self._future = None
+        return self._local.result()
+
+
 class SerialExecutor:
     description = {"mode": "serial"}
     writes_where_computed = True  # the units' results are cached and written where they run
@@ -89,6 +127,10 @@ class SerialExecutor:
 
     def prepare(self, function, *args):
         pass  # what the units will need is built by the first that needs it, in this process
+
+    def later(self, function, *args) -> "Deferred":
+        """``function(*args)``, computed in this process when its result is first asked for."""
+        return Deferred(function, args)
 
     def close(self, *, wait: bool = True):
         pass
@@ -201,6 +243,12 @@ class DaskExecutor:
             self._prepared.append(self.client.submit(function, *args, workers=[address], allow_other_workers=False,
                                                      pure=False, priority=-1))
 
+    def later(self, function, *args) -> Submitted:
+        """``function(*args)`` on a worker, ahead of the units submitted after it (e.g. an analysis
+        that needs only what is known before a stage, run beside the stage's units); its result
+        is asked for with :meth:`Submitted.result`."""
+        return Submitted(self.client.submit(function, *args, pure=False, priority=1), function, args)
+
     def close(self, *, wait: bool = True):
         """Disconnect (and stop a local cluster). ``wait=False``: in a thread of its own, while
         this process writes the outputs (a cluster's shutdown is mostly waiting, 1-2 s);
@@ -278,7 +326,7 @@ def make_executor(workers, scheduler):
 
 
 def run_units(kind, units, function, *, executor, cache, progress, counts, group_of=None, group_function=None,
-              keep=None):
+              keep=None, before=None):
     """Run ``units`` (list of (unit_id, key, args)); cached ones are reused, the rest computed and
     cached as each finishes. Returns unit_id -> result, or ``keep(unit_id, result)`` (what the
     run holds of each unit, e.g. without what it has written out; the cache has the whole result).
@@ -290,6 +338,9 @@ def run_units(kind, units, function, *, executor, cache, progress, counts, group
     With a folder cache and an executor whose workers see it (``writes_where_computed``), each
     result is cached and kept where it was computed (:class:`UnitSink`), so ``function``,
     ``group_function`` and ``keep`` must be picklable (module-level functions or their instances).
+
+    ``before(n)``: called with the number of units to compute, after the cached ones are found and
+    before any is submitted (e.g. to start work that runs beside them only when there are some).
     """
     results = {}
     pending = []
@@ -302,6 +353,8 @@ def run_units(kind, units, function, *, executor, cache, progress, counts, group
             results[unit_id] = value if keep is None else keep(unit_id, value)
             counts[kind]["cached"] += 1
             progress.advance(kind, unit_id, "cached")
+    if before is not None:
+        before(len(pending))
     keys = {unit_id: key for unit_id, key, _ in pending}
     sink = UnitSink(kind, str(cache.root), cache.unit_version, keep) if writes_where_computed(executor, cache) else None
     if group_of is None:

@@ -135,10 +135,19 @@ def run_pipeline(root, relative, hashes, config, *, executor, cache, progress, c
         stems = _opensim_stems(sorted(good))
         # the units write their OpenSim files into OUT/opensim/ where they run, when they cache there
         opensim_folder = out / "opensim" if out is not None and writes_where_computed(executor, cache) else None
+        # the analyses that read only the activations (correlations, synergies) run beside the
+        # trial units when there are any to compute (on a worker, ahead of them; serial: when needed)
+        beside: dict = {}
+
+        def start_analyses(pending: int):
+            if pending:
+                beside["analyses"] = executor.later(stages.activation_analyses, activation_table,
+                                                    {name: config[name] for name in ("correlations", "synergies")})
+
         trial_results, trial_units = _trial_results(activation_table, config, model_section, subject_models,
                                                     calibration, executor=executor, cache=cache, progress=progress,
                                                     counts=counts, keep=_TrialKeeper(out, stems),
-                                                    opensim_folder=opensim_folder, stems=stems)
+                                                    opensim_folder=opensim_folder, stems=stems, before=start_analyses)
     rows = {name: [] for name in ("torques", "torque_muscles", "evolved", "comparison")}
     opensim_files = {}
     for unit_id, _, _ in trial_units:
@@ -173,8 +182,9 @@ def run_pipeline(root, relative, hashes, config, *, executor, cache, progress, c
     # content of the tables they read and their own configuration sections
     analysis_key = text_sha256("analyses", stages.UNIT_VERSION, table_hash(tables["activations"]),
                                table_hash(tables["torques"]), section_hash(config, "correlations", "synergies", "submaximal"))
-    analyses = dict(study_unit("analyses", analysis_key, lambda: stages.study_analyses(tables, config),
-                                cache=cache, progress=progress, counts=counts))
+    analyses = dict(study_unit("analyses", analysis_key, lambda: stages.study_analyses(
+        tables, config, of_activations=beside["analyses"].result() if "analyses" in beside else None),
+        cache=cache, progress=progress, counts=counts))
     notes = calibration_notes + [f"{name} not computed: {reason}" for name, reason in analyses.pop("failures", {}).items()]
     for note in notes:
         progress.warn(note)
@@ -312,11 +322,11 @@ class _TrialKeeper:
 
 
 def _trial_results(activation_table, config, model_section, subject_models, calibration, *, executor, cache,
-                   progress, counts, keep=None, opensim_folder=None, stems=None):
+                   progress, counts, keep=None, opensim_folder=None, stems=None, before=None):
     """The trial units (torque, OpenSim files, evolved patterns) of every trial: each calibrated
     subject's on its calibrated model with its calibrated activations, the others on the generic model.
     With ``opensim_folder``, each unit writes its OpenSim files there itself (``<stem>_trial<n>_...``,
-    ``stems`` by recording; not part of the unit's key)."""
+    ``stems`` by recording; not part of the unit's key). ``before``: :func:`run_units`'."""
     from synergysim.study.calibration import calibrated_activations
 
     base_config = {"model": config["model"], "torque": config["torque"], "evolve": config["evolve"]}
@@ -345,7 +355,8 @@ def _trial_results(activation_table, config, model_section, subject_models, cali
         target = None if opensim_folder is None else (str(opensim_folder), f"{stems[rel]}_trial{int(trial)}")
         trial_units.append((unit_id, key, (payload, trial_config, target)))
     results = run_units("trial", trial_units, stages.trial_unit, executor=executor, cache=cache, progress=progress,
-                         counts=counts, group_of=_trial_group, group_function=_trials_of_group, keep=keep)
+                         counts=counts, group_of=_trial_group, group_function=_trials_of_group, keep=keep,
+                         before=before)
     return results, trial_units
 
 

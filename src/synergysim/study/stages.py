@@ -833,16 +833,34 @@ def leg_unit(trial: dict, model_options: dict) -> dict:
 # ------------------------------------------------------------------------------ study analyses
 
 
-def study_analyses(tables: dict, config: dict) -> dict:
+def study_analyses(tables: dict, config: dict, *, of_activations: dict | None = None) -> dict:
     """Muscle-angle correlations, synergies and sub-maximal trials from the run's tables.
 
     Returns tables ``correlations``, ``synergies``, ``submaximal`` (and ``failures``: analysis ->
-    reason for an analysis that could not be done, e.g. too few trials).
+    reason for an analysis that could not be done, e.g. too few trials). ``of_activations``: what
+    :func:`activation_analyses` gave for ``tables["activations"]`` (e.g. computed on a worker
+    while the trial units ran), else computed here.
     """
     import pandas as pd
 
+    if of_activations is None:
+        of_activations = activation_analyses(tables["activations"], config)
+    results = {**of_activations, "failures": dict(of_activations["failures"])}
+    try:
+        results["submaximal"] = submaximal_table(tables["torques"], tables["activations"], config["submaximal"])
+    except InputError as error:
+        results["submaximal"] = pd.DataFrame(columns=["recording", "subject", "knee_angle_deg", "trial", "submaximal"])
+        results["failures"]["submaximal"] = _failure("submaximal", error)["failure"]["reason"]
+    return results
+
+
+def activation_analyses(activations, config: dict) -> dict:
+    """The analyses of :func:`study_analyses` that read only the activations table: muscle-angle
+    correlations and synergies (tables ``correlations``, ``synergies``, ``synergy_vaf`` and
+    ``failures``). They do not depend on the trial units, so a run can compute them beside those."""
+    import pandas as pd
+
     results: dict = {"failures": {}}
-    activations = tables["activations"]
     try:
         from synergysim.emg.analysis import muscle_angle_correlations
 
@@ -858,11 +876,6 @@ def study_analyses(tables: dict, config: dict) -> dict:
         results["synergies"] = pd.DataFrame(columns=SYNERGY_COLUMNS)
         results["synergy_vaf"] = pd.DataFrame(columns=SYNERGY_VAF_COLUMNS)
         results["failures"]["synergies"] = _failure("synergies", error)["failure"]["reason"]
-    try:
-        results["submaximal"] = submaximal_table(tables["torques"], activations, config["submaximal"])
-    except InputError as error:
-        results["submaximal"] = pd.DataFrame(columns=["recording", "subject", "knee_angle_deg", "trial", "submaximal"])
-        results["failures"]["submaximal"] = _failure("submaximal", error)["failure"]["reason"]
     return results
 
 
