@@ -101,6 +101,11 @@ class Submitted:
     def __init__(self, future, function, args):
         self._future, self._local = future, Deferred(function, args)
 
+    @property
+    def future(self):
+        """The Dask future (an argument of a task submitted later: its result goes from worker to worker)."""
+        return self._future
+
     def result(self):
         from concurrent.futures import CancelledError
 
@@ -234,7 +239,9 @@ class DaskExecutor:
         """Run ``function(*args)`` once on every worker, after the units already submitted and
         before those to come if the worker is idle (e.g. build the model the next stage's units
         need while this process computes the stage between). Its result is not used: a failure
-        is the units' to report (they call the same function)."""
+        is the units' to report (they call the same function). An argument that is the result of
+        :meth:`later` is passed as its value, sent from the worker that computed it."""
+        args = tuple(arg.future if isinstance(arg, Submitted) and arg.future is not None else arg for arg in args)
         try:
             addresses = list(self.client.scheduler_info()["workers"])
         except (OSError, TimeoutError):  # a scheduler that cannot be asked: the units build it

@@ -55,6 +55,10 @@ def run_pipeline(root, relative, hashes, config, *, executor, cache, progress, c
     # 1. recording units: read, localise trials
     recording_config = stages.recording_config(config)
     recording_section = section_hash(recording_config, *recording_config)  # every section the unit reads
+    # one worker builds the generic model's fast torque evaluator (its tables: OpenSim's path
+    # lengths and moment arms, the tendon forces) ahead of its recording units; the others are sent
+    # it before the trial units (below) instead of each building its own
+    surface = executor.later(_model_surface, config["model"])
     units = []
     for rel, file in relative.items():
         key = text_sha256("recording", stages.UNIT_VERSION, rel, hashes[rel], recording_section)
@@ -360,12 +364,24 @@ def _trial_results(activation_table, config, model_section, subject_models, cali
     return results, trial_units
 
 
-def _warm_model(model_options: dict) -> None:
-    """Build the model of a ``[model]`` section and its fast torque evaluator, as the trial units
-    will on this worker (both cached per thread, :func:`stages.knee_model`)."""
-    from synergysim.protocol import knee_torque_function
+def _model_surface(model_options: dict):
+    """The fast torque evaluator of the model of a ``[model]`` section
+    (:func:`synergysim.protocol.fast.torque_surface`, built on this thread's model,
+    :func:`stages.knee_model`)."""
+    from synergysim.protocol.fast import torque_surface
 
-    knee_torque_function(stages.knee_model(model_options))
+    return torque_surface(stages.knee_model(model_options))
+
+
+def _warm_model(model_options: dict, surface=None) -> None:
+    """Build the model of a ``[model]`` section, as the trial units will on this worker (cached
+    per thread, :func:`stages.knee_model`), with ``surface`` as its fast torque evaluator (the
+    tables of :func:`_model_surface`, built on another worker for the same options), else built here."""
+    model = stages.knee_model(model_options)
+    if surface is not None and surface.model is not model:  # a copy sent from another worker
+        surface.model = model  # its tables are this model's (the same options): its own model, not the copy's
+        model.cached("surface", lambda: surface)
+    _model_surface(model_options)
 
 
 def _trial_group(unit_id: str) -> str:
