@@ -152,14 +152,23 @@ def cpu_accounting(study: Path, out: Path) -> dict:
     from synergysim.study import executors
     from synergysim.study.runner import run_study
 
-    stages, at_close = [], {}
+    stages, at_close, current = [], {}, {}
     plain_run, plain_close = executors.DaskExecutor.run, executors.DaskExecutor.close
+    plain_submit = executors.DaskExecutor._submit_waiting
+
+    def submit_waiting(self):  # the cluster is up: in a stage, its workers' CPU at the stage's start
+        if current.get("workers_before") is None and current.get("open"):
+            current["workers_before"] = self.client.run(_cpu_seconds)
+        return plain_submit(self)
 
     def run(self, function, calls):
         calls = list(calls)
-        workers_before, client_before, start = self.client.run(_cpu_seconds), _cpu_seconds(), time.perf_counter()
+        client_before, start = _cpu_seconds(), time.perf_counter()
+        # while the cluster starts this process computes the first units (asked once it is up)
+        current.update(open=True, workers_before=None if self._still_starting() else self.client.run(_cpu_seconds))
         yield from plain_run(self, function, calls)
-        workers_after = self.client.run(_cpu_seconds)
+        current["open"] = False
+        workers_before, workers_after = current["workers_before"], self.client.run(_cpu_seconds)
         stages.append({"tasks": len(calls), "wall_s": round(time.perf_counter() - start, 2),
                        "client_cpu_s": round(_cpu_seconds() - client_before, 2),
                        "workers_cpu_s": [round(workers_after[w] - workers_before[w], 2) for w in sorted(workers_after)]})
@@ -169,6 +178,7 @@ def cpu_accounting(study: Path, out: Path) -> dict:
             at_close["workers_cpu_s"] = [round(v, 2) for _, v in sorted(self.client.run(_cpu_seconds).items())]
         return plain_close(self, wait=wait)
 
+    executors.DaskExecutor._submit_waiting = submit_waiting
     executors.DaskExecutor.run, executors.DaskExecutor.close = run, close
     shutil.rmtree(out, ignore_errors=True)
     load_before, start = os.getloadavg()[0], time.perf_counter()
@@ -176,6 +186,7 @@ def cpu_accounting(study: Path, out: Path) -> dict:
         result = run_study(study, out=out, workers=2, progress="none")
     finally:
         executors.DaskExecutor.run, executors.DaskExecutor.close = plain_run, plain_close
+        executors.DaskExecutor._submit_waiting = plain_submit
     client = _cpu_seconds()
     client_outside = client - sum(stage["client_cpu_s"] for stage in stages)
     workers_outside = sum(at_close.get("workers_cpu_s", [])) - sum(sum(stage["workers_cpu_s"]) for stage in stages)

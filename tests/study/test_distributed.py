@@ -90,9 +90,12 @@ def test_local_workers_cache_and_write_their_units_and_give_the_serial_folder(sm
     with dask.config.set(CLUSTER_CONFIG):
         result = run_study(small_study[0], test_config, out=out, workers=2, progress="none")
     assert result.tables["failures"].empty, result.tables["failures"].to_dict("records")
-    assert result.provenance["execution"] == {"mode": "dask-local-cluster", "workers": 2}
-    # the recording and trial units were cached by the workers, the study-level units here
-    assert "recording" not in written_here and "trial" not in written_here
+    execution = result.provenance["execution"]
+    assert {k: v for k, v in execution.items() if k != "units_in_client"} == {"mode": "dask-local-cluster", "workers": 2}
+    # the trial units were cached by the workers, the recording units by the workers except those
+    # this process computed while the cluster started, the study-level units here
+    assert "trial" not in written_here
+    assert written_here.count("recording") == execution["units_in_client"]
     assert {"activations", "analyses"} <= set(written_here)
     serial_out = serial_run[1]
     for kind, count in (("recording", 4), ("trial", 12)):
@@ -135,3 +138,77 @@ def test_results_come_back_whole_where_the_workers_may_not_see_the_folder(tmp_pa
     assert executors.writes_where_computed(executors.SerialExecutor(), UnitCache(tmp_path / "cache"))
     assert not executors.writes_where_computed(Remote(), UnitCache(tmp_path / "cache"))
     assert not executors.writes_where_computed(executors.SerialExecutor(), executors.MemoryCache())
+
+
+def _pid_and_square(x: int, pause_s: float) -> tuple[int, int]:
+    """A unit of the executor test: which process computed it, and its answer."""
+    import os
+    import time
+
+    time.sleep(pause_s)
+    return os.getpid(), x * x
+
+
+def test_a_starting_local_cluster_leaves_the_first_units_to_this_process_and_later_work_to_a_worker():
+    """While a local cluster starts, the client computes the first units itself (the same answers,
+    counted in ``units_in_client``) and ``later`` does not wait for the cluster: its work is
+    submitted once the cluster is up, ahead of the units, and computed on a worker."""
+    import os
+
+    import dask
+
+    with dask.config.set(CLUSTER_CONFIG):
+        executor = executors.make_executor(2, None)
+        try:
+            beside = executor.later(_pid_and_square, 7, 0.0)
+            assert executor._still_starting()  # later() did not wait for the cluster (it takes seconds to start)
+            results = dict(executor.run(_pid_and_square, [(x, (x, 0.2)) for x in range(40)]))
+            here = [x for x, (pid, _) in results.items() if pid == os.getpid()]
+            assert {x: square for x, (_, square) in results.items()} == {x: x * x for x in range(40)}
+            assert executor.description["units_in_client"] == len(here) >= 1
+            assert here == list(range(len(here)))  # the first ones, in order, while the cluster started
+            assert len(here) < 40, "the cluster never came up"
+            pid, square = beside.result()
+            assert square == 49 and pid != os.getpid()
+        finally:
+            executor.close()
+
+
+def test_a_worker_sent_the_evaluator_another_built_uses_its_tables_and_builds_none(monkeypatch):
+    """The trial units' fast torque evaluator is built once, on one worker, and sent to the others
+    (pickled by Dask: its tables, and a model without its OpenSim objects): a worker that receives
+    it builds no evaluator of its own, and its torques are the builder's to the last bit."""
+    import pickle
+    import threading
+
+    from synergysim.protocol import fast
+    from synergysim.study import pipeline
+    from synergysim.study.config import as_config
+
+    options = as_config(None)["model"]
+    built = pipeline._model_surface(options)  # on this thread's model
+    sent = pickle.loads(pickle.dumps(built))
+    constructed = []
+    plain_init = fast.TorqueSurface.__init__
+
+    def counting_init(self, *args, **kwargs):
+        constructed.append(self)
+        plain_init(self, *args, **kwargs)
+
+    monkeypatch.setattr(fast.TorqueSurface, "__init__", counting_init)
+    angles = np.array([5.0, 37.5, 60.0, 88.25])
+    patterns = np.random.default_rng(5).uniform(0.0, 1.0, (4, len(built.channels)))
+    seen = {}
+
+    def worker_thread():  # another thread: a model of its own (stages.knee_model is per thread)
+        pipeline._warm_model(options, sent)
+        model = stages.knee_model(options)
+        seen.update(model=model, surface=fast.torque_surface(model))
+        seen["torques"] = seen["surface"].muscle_torque(angles, patterns)
+
+    thread = threading.Thread(target=worker_thread)
+    thread.start()
+    thread.join()
+    assert constructed == []
+    assert seen["surface"] is sent and sent.model is seen["model"] and seen["model"] is not built.model
+    np.testing.assert_array_equal(seen["torques"], built.muscle_torque(angles, patterns))

@@ -94,16 +94,19 @@ class Deferred:
 
 
 class Submitted:
-    """A result computed on a Dask worker (:meth:`DaskExecutor.later`); a worker lost on the way
-    (killed, its connection closed) and it is computed in this process instead. The function's own
-    exception (a bug) is raised by :meth:`result`."""
+    """A result computed on a Dask worker (:meth:`DaskExecutor.later`), submitted as soon as the
+    cluster is up; a worker lost on the way (killed, its connection closed) and it is computed in
+    this process instead. The function's own exception (a bug) is raised by :meth:`result`."""
 
-    def __init__(self, future, function, args):
-        self._future, self._local = future, Deferred(function, args)
+    def __init__(self, executor, function, args):
+        self._executor, self._function, self._args = executor, function, args
+        self._future = None  # submitted by the executor (DaskExecutor._submit_waiting)
+        self._local = None
 
     @property
     def future(self):
         """The Dask future (an argument of a task submitted later: its result goes from worker to worker)."""
+        self._executor._submit_waiting()
         return self._future
 
     def result(self):
@@ -112,13 +115,12 @@ class Submitted:
         from distributed.comm.core import CommClosedError
         from distributed.scheduler import KilledWorker
 
-        if self._future is not None:
+        if self._local is None:
             try:
-                value = self._future.result()
-                self._local = Deferred(lambda: value, ())
+                value = self.future.result()
             except (KilledWorker, CancelledError, CommClosedError):
-                pass
-            self._future = None
+                value = self._function(*self._args)
+            self._local = Deferred(lambda: value, ())
         return self._local.result()
 
 
@@ -156,6 +158,7 @@ class DaskExecutor:
         self._closing = None  # the thread that disconnects (close)
         self._prepared = []  # the futures of prepare (kept until the run ends, so they run)
         self._warm_up = []  # each worker imports what the units need (when not forked with them)
+        self._waiting = []  # the results of later() to submit once the cluster is up
         # a local cluster's workers see this process's folders: each caches and writes its units'
         # results; a running scheduler's may not, so the results come back to be written here
         self.writes_where_computed = scheduler is None
@@ -169,7 +172,8 @@ class DaskExecutor:
             self.description = {"mode": "dask-scheduler", "scheduler": str(scheduler), "workers": None}
             self._warm_up_workers()
         else:
-            self.description = {"mode": "dask-local-cluster", "workers": int(workers)}
+            # units_in_client: the units this process computed while the cluster started (run)
+            self.description = {"mode": "dask-local-cluster", "workers": int(workers), "units_in_client": 0}
             start_forkserver()  # first: it imports the units' modules in its own process meanwhile
             # the cluster starts (its forkserver importing the units' modules, its workers forked)
             # in a thread of its own, while this process goes on (hashing the inputs); the first
@@ -198,6 +202,17 @@ class DaskExecutor:
         except BaseException as error:  # raised where the client is first used
             self._start_error = error
 
+    def _still_starting(self) -> bool:
+        """Whether a local cluster is still starting (its thread running)."""
+        return self._starting is not None and self._starting.is_alive()
+
+    def _submit_waiting(self):
+        """Submit the results of :meth:`later` asked for so far (waiting for the cluster to be up)."""
+        client = self.client
+        for item in self._waiting:
+            item._future = client.submit(item._function, *item._args, pure=False, priority=1)
+        self._waiting.clear()
+
     @property
     def client(self):
         """The Dask client (waiting for a local cluster to have started)."""
@@ -223,6 +238,14 @@ class DaskExecutor:
         from distributed.comm.core import CommClosedError
         from distributed.scheduler import KilledWorker
 
+        calls = list(calls)
+        # while a local cluster starts (its workers forked and connecting), this process computes
+        # the first units itself, as a worker would (they cache and write where they run)
+        while calls and self._still_starting():
+            unit_id, args = calls.pop(0)
+            self.description["units_in_client"] += 1
+            yield unit_id, function(*args)
+        self._submit_waiting()  # ahead of the units
         futures = {}
         for unit_id, args in calls:
             futures[self.client.submit(function, *args, pure=False)] = unit_id
@@ -253,8 +276,13 @@ class DaskExecutor:
     def later(self, function, *args) -> Submitted:
         """``function(*args)`` on a worker, ahead of the units submitted after it (e.g. an analysis
         that needs only what is known before a stage, run beside the stage's units); its result
-        is asked for with :meth:`Submitted.result`."""
-        return Submitted(self.client.submit(function, *args, pure=False, priority=1), function, args)
+        is asked for with :meth:`Submitted.result`. While a local cluster starts, it is submitted
+        once the cluster is up (without waiting for it here)."""
+        item = Submitted(self, function, args)
+        self._waiting.append(item)
+        if not self._still_starting():
+            self._submit_waiting()
+        return item
 
     def close(self, *, wait: bool = True):
         """Disconnect (and stop a local cluster). ``wait=False``: in a thread of its own, while
