@@ -212,3 +212,39 @@ def test_a_worker_sent_the_evaluator_another_built_uses_its_tables_and_builds_no
     assert constructed == []
     assert seen["surface"] is sent and sent.model is seen["model"] and seen["model"] is not built.model
     np.testing.assert_array_equal(seen["torques"], built.muscle_torque(angles, patterns))
+
+
+def test_the_features_at_the_cutoff_read_back_by_workers_are_the_clients(serial_run, tmp_path):
+    """With workers, each recording's features at the study's cut-off are read back from the unit
+    cache by the workers, a share each: the same activities as this process reading them, in the
+    study's order; an entry gone from the cache stops the run naming its recording."""
+    import shutil
+
+    from synergysim.emg.activations import features_at_cutoff
+    from synergysim.errors import InputError
+    from synergysim.study import pipeline
+
+    result, out = serial_run
+    cache = UnitCache(tmp_path / "cache")
+    shutil.copytree(out / "cache", cache.root)
+    full, keys = [], {}
+    for key in sorted(cache.keys("recording")):
+        for part in cache.peek("recording", key)["recordings"]:
+            full.append(part["activity"])
+            keys[part["id"]] = key
+    assert len(full) == 4 and all(activity.curves for activity in full)
+    cutoff = float(result.extras["cutoff_hz"])
+    light = [stages.light_activity(activity) for activity in reversed(full)]
+    read = pipeline._activities_at_cutoff(light, cutoff, keys, executor=executors.SerialExecutor(), cache=cache)
+    expected = [features_at_cutoff(activity, cutoff) for activity in reversed(full)]
+    assert [a.rid for a in read] == [a.rid for a in expected]
+    for ours, theirs in zip(read, expected):
+        assert ours.features == theirs.features and ours.curves == {} and len(ours.features) > 0
+    gone = light[2].rid
+    (cache.root / "recording" / f"{keys[gone]}.npz").unlink()
+    try:
+        pipeline._activities_at_cutoff(light, cutoff, keys, executor=executors.SerialExecutor(), cache=cache)
+    except InputError as error:
+        assert error.source == gone and error.reason == pipeline.GONE_FROM_CACHE
+    else:
+        raise AssertionError("a recording gone from the cache was not reported")

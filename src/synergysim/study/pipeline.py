@@ -22,10 +22,12 @@ from synergysim.report.figure_data import figure_data_npz, localisation_file_nam
 from synergysim.study import stages
 from synergysim.study.calibration import calibration_mode, tables as calibration_tables
 from synergysim.study.config import section_hash
-from synergysim.study.executors import run_units, study_unit, writes_where_computed
+from synergysim.study.executors import SerialExecutor, run_units, study_unit, writes_where_computed
 from synergysim.study.store import UnitCache, atomic_write_bytes, file_sha256, text_sha256, write_table
 
 FAILURE_COLUMNS = ["file", "stage", "reason"]
+#: Why a resumed run stops when a recording unit it reuses is gone from the cache before its curves are read back.
+GONE_FROM_CACHE = "its recording unit is no longer in the cache (OUT/cache): run again without --resume"
 
 
 def table_of(rows, columns=None) -> pd.DataFrame:
@@ -98,12 +100,19 @@ def run_pipeline(root, relative, hashes, config, *, executor, cache, progress, c
     def full_activity(rid):  # a recording's share with its feature curves, back from the unit cache
         value = cache.peek("recording", unit_key[file_of[rid]])
         if value is UnitCache.MISSING:
-            raise InputError(rid, "its recording unit is no longer in the cache (OUT/cache): run again without --resume")
+            raise InputError(rid, GONE_FROM_CACHE)
         return next(part for part in value["recordings"] if part["id"] == rid)["activity"]
 
+    at_cutoff = None
+    if writes_where_computed(executor, cache) and not isinstance(executor, SerialExecutor):
+        # the workers read the feature curves back from the unit cache, each a share of the recordings
+        def at_cutoff(activities, cutoff_hz):
+            return _activities_at_cutoff(activities, cutoff_hz, {rid: unit_key[file_of[rid]] for rid in good},
+                                         executor=executor, cache=cache)
+
     activations = study_unit("activations", activation_key, lambda: stages.study_activations(
-        [part["activity"] for part in good.values()], config, where=str(root), full_activity=full_activity),
-        cache=cache, progress=progress, counts=counts)
+        [part["activity"] for part in good.values()], config, where=str(root), full_activity=full_activity,
+        at_cutoff=at_cutoff), cache=cache, progress=progress, counts=counts)
     for part in good.values():  # each recording's share is in the table now
         part.pop("activity", None)
     for rel, reason in activations["failures"].items():
@@ -241,6 +250,50 @@ def run_pipeline(root, relative, hashes, config, *, executor, cache, progress, c
             "osim": {s: text_sha256(entry["osim"].hex()) for s, entry in calibration["subjects"].items()},
         }
     return tables, extras
+
+
+#: How many shares of the recordings the workers read back (a few per worker: even at the end).
+AT_CUTOFF_SHARES = 4
+
+
+def _activities_at_cutoff(activities, cutoff_hz: float, keys: dict, *, executor, cache) -> list:
+    """Each recording's activity share with its features at ``cutoff_hz``
+    (:func:`synergysim.emg.activations.features_at_cutoff`) from its curves in the unit cache, read
+    back by the executor's workers (``keys``: recording id -> its recording unit's cache key), in
+    the order of ``activities``."""
+    from synergysim.emg.activations import features_at_cutoff
+
+    done, wanted = {}, []
+    for activity in activities:
+        if activity.curves is None:
+            wanted.append((activity.rid, keys[activity.rid]))
+        else:  # its curves are here (e.g. none to drop)
+            done[activity.rid] = features_at_cutoff(activity, cutoff_hz)
+    shares = [wanted[i::AT_CUTOFF_SHARES] for i in range(AT_CUTOFF_SHARES) if wanted[i::AT_CUTOFF_SHARES]]
+    calls = [(index, (str(cache.root), cache.unit_version, share, cutoff_hz)) for index, share in enumerate(shares)]
+    for index, values in executor.run(_read_at_cutoff, calls):
+        if isinstance(values, dict) and "failure" in values:  # a worker lost: its share read here
+            values = _read_at_cutoff(*calls[index][1])
+        if isinstance(values, dict):  # an entry gone from the cache
+            raise InputError(values["rid"], values["missing"])
+        done.update((value.rid, value) for value in values)
+    return [done[activity.rid] for activity in activities]
+
+
+def _read_at_cutoff(cache_root: str, unit_version: str, share: list, cutoff_hz: float):
+    """:func:`_activities_at_cutoff`'s task: the recordings of ``share`` (``[(recording id, cache
+    key)]``) at the cut-off, or ``{"rid", "missing"}`` for one whose unit is no longer in the cache."""
+    from synergysim.emg.activations import features_at_cutoff
+
+    cache = UnitCache(cache_root, unit_version=unit_version)
+    values = []
+    for rid, key in share:
+        value = cache.peek("recording", key)
+        if value is UnitCache.MISSING:
+            return {"rid": rid, "missing": GONE_FROM_CACHE}
+        values.append(features_at_cutoff(next(part for part in value["recordings"] if part["id"] == rid)["activity"],
+                                         cutoff_hz))
+    return values
 
 
 def _calibration_method_text() -> str:

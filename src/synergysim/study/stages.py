@@ -412,7 +412,7 @@ def _measured_rows(recording, trials) -> list[dict]:
     return [rows.get(int(t.index), {}) for t in trials]
 
 
-def study_activations(activities: list, config: dict, *, where="study", full_activity=None) -> dict:
+def study_activations(activities: list, config: dict, *, where="study", full_activity=None, at_cutoff=None) -> dict:
     """Activations of every trial of the study (study-wide cut-off, per-subject normalisation)
     from each recording's :class:`~synergysim.emg.activations.RecordingActivity` (the recording
     units', in the tables' order; :func:`synergysim.emg.activations.combine_activities`).
@@ -423,7 +423,9 @@ def study_activations(activities: list, config: dict, *, where="study", full_act
     str | None, "failures": {recording id: reason}}`` (no failures: a recording that cannot give
     activations fails in its recording unit). ``where`` names the study in its errors. A run keeps
     each recording's share without its feature curves (:func:`light_activity`);
-    ``full_activity(recording id)`` gives them back, one recording at a time, once the cut-off is known.
+    ``full_activity(recording id)`` gives them back, one recording at a time, once the cut-off is known;
+    or ``at_cutoff(activities, cutoff_hz)`` gives each one's features at the cut-off
+    (:func:`~synergysim.emg.activations.features_at_cutoff`, e.g. computed where the curves are).
 
     An option of the ``[activations]`` section the recordings cannot satisfy (e.g. a
     ``reference_muscle`` not recorded) is an InputError naming ``[activations] <option>``.
@@ -433,7 +435,9 @@ def study_activations(activities: list, config: dict, *, where="study", full_act
     options = _activation_options(config["activations"], config.get("model"))
     try:
         cutoff = activation_cutoff(activities, options, where=where)
-        if cutoff is not None:
+        if cutoff is not None and at_cutoff is not None:
+            activities = at_cutoff(activities, cutoff.cutoff_hz)
+        elif cutoff is not None:
             activities = [features_at_cutoff(full_activity(a.rid) if a.curves is None else a, cutoff.cutoff_hz)
                           for a in activities]
         result = combine_activities(activities, options, where=where, cutoff=cutoff)
