@@ -190,10 +190,8 @@ class DaskExecutor:
             import dask
             from distributed import Client, LocalCluster
 
-            # the workers' statistical profiler costs about 20 % of a unit's time (the GA is pure Python);
             # the workers are forked from a server that has imported the units' modules (start_forkserver)
-            with dask.config.set({"distributed.worker.profile.enabled": False,
-                                  "distributed.worker.multiprocessing-method": "forkserver"}):
+            with dask.config.set({**LOCAL_CLUSTER_CONFIG, "distributed.worker.multiprocessing-method": "forkserver"}):
                 # silence_logs: distributed's own warnings (a nanny killing a worker at shutdown) stay
                 # off stderr; a lost worker is still a failure row (KilledWorker, below)
                 self._cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
@@ -316,6 +314,18 @@ class DaskExecutor:
         if self._closing is not None:
             self._closing.join()
 
+
+#: The Dask settings of a local cluster: the workers' statistical profiler costs about 20 % of a
+#: unit's time (the GA is pure Python); the periodic checks of every server (the event loop's tick
+#: every 20 ms, the system monitor every 0.5 s, the memory monitor every 0.1 s) cost this process
+#: (the scheduler and nannies run here) about 35 ms a second and each worker 16 ms, idle; about 8
+#: and 3 ms with these.
+LOCAL_CLUSTER_CONFIG = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "10s",
+    "distributed.worker.memory.monitor-interval": "500ms",
+}
 
 #: The modules the units run (readers, EMG, the figures' data, the model and OpenSim, the searches).
 UNIT_MODULES = ("synergysim.study.stages", "synergysim.io", "synergysim.emg.trials", "synergysim.emg.activations",
