@@ -31,10 +31,17 @@ def test_local_cluster_gives_the_serial_tables(small_study, test_config, serial_
     import dask
     from distributed import LocalCluster
 
+    from distributed import Client
+
     with dask.config.set(CLUSTER_CONFIG), LocalCluster(
             n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None) as cluster:
-        result = run_study(small_study[0], test_config, out=tmp_path / "out", scheduler=cluster.scheduler_address,
-                           progress="none")
+        with Client(cluster) as client:
+            assert set(client.run(_count_surfaces).values()) == {0}
+            result = run_study(small_study[0], test_config, out=tmp_path / "out", scheduler=cluster.scheduler_address,
+                               progress="none")
+            built = client.run(_count_surfaces)
+    # the trial units' fast torque evaluator was built on one worker and sent to the other
+    assert sorted(built.values()) == [0, 1]
     assert result.tables["failures"].empty, result.tables["failures"].to_dict("records")
     assert result.provenance["execution"]["mode"] == "dask-scheduler"
     assert result.provenance["execution"]["workers"] == 2
@@ -248,3 +255,53 @@ def test_the_features_at_the_cutoff_read_back_by_workers_are_the_clients(serial_
         assert error.source == gone and error.reason == pipeline.GONE_FROM_CACHE
     else:
         raise AssertionError("a recording gone from the cache was not reported")
+
+
+def _count_surfaces() -> int:
+    """On a worker: count the fast torque evaluators built in this process from now on."""
+    from synergysim.protocol import fast
+
+    if "counted" not in fast.TorqueSurface.__dict__:
+        plain_init = fast.TorqueSurface.__init__
+
+        def counting_init(self, *args, **kwargs):
+            fast.TorqueSurface.counted += 1
+            plain_init(self, *args, **kwargs)
+
+        fast.TorqueSurface.__init__ = counting_init
+        fast.TorqueSurface.counted = 0
+    return fast.TorqueSurface.counted
+
+
+def _this_workers_surface(options: dict) -> tuple[bool, int]:
+    """On a worker, in its task thread: whether the trial units' evaluator is its own model's, and
+    how many evaluators this process built."""
+    from synergysim.protocol import fast
+
+    model = stages.knee_model(options)
+    return fast.torque_surface(model).model is model, fast.TorqueSurface.counted
+
+
+def test_of_two_workers_one_builds_the_evaluator_and_the_other_is_sent_it():
+    import dask
+    from distributed import wait
+
+    from synergysim.study import pipeline
+    from synergysim.study.config import as_config
+
+    options = as_config(None)["model"]
+    with dask.config.set(CLUSTER_CONFIG):
+        executor = executors.make_executor(2, None)
+        try:
+            client = executor.client
+            client.wait_for_workers(2)
+            assert client.run(_count_surfaces) and set(client.run(_count_surfaces).values()) == {0}
+            surface = executor.later(pipeline._model_surface, options)
+            executor.prepare(pipeline._warm_model, options, surface)
+            wait(executor._prepared)
+            seen = [client.submit(_this_workers_surface, options, workers=[address], pure=False).result()
+                    for address in client.scheduler_info()["workers"]]
+        finally:
+            executor.close()
+    assert all(own for own, _ in seen)
+    assert sorted(count for _, count in seen) == [0, 1]  # built once, on one of the two

@@ -100,7 +100,7 @@ class Submitted:
 
     def __init__(self, executor, function, args):
         self._executor, self._function, self._args = executor, function, args
-        self._future = None  # submitted by the executor (DaskExecutor._submit_waiting)
+        self._future = None  # submitted by the executor once its cluster is up (DaskExecutor._when_up)
         self._local = None
 
     @property
@@ -158,7 +158,7 @@ class DaskExecutor:
         self._closing = None  # the thread that disconnects (close)
         self._prepared = []  # the futures of prepare (kept until the run ends, so they run)
         self._warm_up = []  # each worker imports what the units need (when not forked with them)
-        self._waiting = []  # the results of later() to submit once the cluster is up
+        self._waiting = []  # what later() and prepare() submit once the cluster is up
         # a local cluster's workers see this process's folders: each caches and writes its units'
         # results; a running scheduler's may not, so the results come back to be written here
         self.writes_where_computed = scheduler is None
@@ -204,12 +204,18 @@ class DaskExecutor:
         """Whether a local cluster is still starting (its thread running)."""
         return self._starting is not None and self._starting.is_alive()
 
+    def _when_up(self, action):
+        """``action()`` now if the cluster is up, else once it is (in the order asked, before the
+        next units are submitted: :meth:`_submit_waiting`)."""
+        self._waiting.append(action)
+        if not self._still_starting():
+            self._submit_waiting()
+
     def _submit_waiting(self):
-        """Submit the results of :meth:`later` asked for so far (waiting for the cluster to be up)."""
-        client = self.client
-        for item in self._waiting:
-            item._future = client.submit(item._function, *item._args, pure=False, priority=1)
-        self._waiting.clear()
+        """Submit what :meth:`later` and :meth:`prepare` were asked for so far (waiting for the cluster to be up)."""
+        self.client
+        while self._waiting:
+            self._waiting.pop(0)()
 
     @property
     def client(self):
@@ -257,19 +263,23 @@ class DaskExecutor:
             yield futures[future], value
 
     def prepare(self, function, *args):
-        """Run ``function(*args)`` once on every worker, after the units already submitted and
-        before those to come if the worker is idle (e.g. build the model the next stage's units
-        need while this process computes the stage between). Its result is not used: a failure
-        is the units' to report (they call the same function). An argument that is the result of
-        :meth:`later` is passed as its value, sent from the worker that computed it."""
-        args = tuple(arg.future if isinstance(arg, Submitted) and arg.future is not None else arg for arg in args)
-        try:
-            addresses = list(self.client.scheduler_info()["workers"])
-        except (OSError, TimeoutError):  # a scheduler that cannot be asked: the units build it
-            return
-        for address in addresses:
-            self._prepared.append(self.client.submit(function, *args, workers=[address], allow_other_workers=False,
-                                                     pure=False, priority=-1))
+        """Run ``function(*args)`` once on every worker, ahead of the units it has not started
+        (e.g. build the model a later stage's units need, during an earlier stage). Its result is
+        not used: a failure is the units' to report (they call the same function). An argument
+        that is the result of :meth:`later` is passed as its value, sent from the worker that
+        computed it (``function`` then runs once that is done). While a local cluster starts, it
+        is submitted once the cluster is up (without waiting for it here)."""
+        def submit():
+            values = tuple(arg._future if isinstance(arg, Submitted) else arg for arg in args)
+            try:
+                addresses = list(self.client.scheduler_info()["workers"])
+            except (OSError, TimeoutError):  # a scheduler that cannot be asked: the units build it
+                return
+            for address in addresses:
+                self._prepared.append(self.client.submit(function, *values, workers=[address], allow_other_workers=False,
+                                                         pure=False, priority=1))
+
+        self._when_up(submit)
 
     def later(self, function, *args) -> Submitted:
         """``function(*args)`` on a worker, ahead of the units submitted after it (e.g. an analysis
@@ -277,9 +287,11 @@ class DaskExecutor:
         is asked for with :meth:`Submitted.result`. While a local cluster starts, it is submitted
         once the cluster is up (without waiting for it here)."""
         item = Submitted(self, function, args)
-        self._waiting.append(item)
-        if not self._still_starting():
-            self._submit_waiting()
+
+        def submit():
+            item._future = self.client.submit(function, *args, pure=False, priority=1)
+
+        self._when_up(submit)
         return item
 
     def close(self, *, wait: bool = True):

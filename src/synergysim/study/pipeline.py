@@ -57,10 +57,13 @@ def run_pipeline(root, relative, hashes, config, *, executor, cache, progress, c
     # 1. recording units: read, localise trials
     recording_config = stages.recording_config(config)
     recording_section = section_hash(recording_config, *recording_config)  # every section the unit reads
-    # one worker builds the generic model's fast torque evaluator (its tables: OpenSim's path
-    # lengths and moment arms, the tendon forces) ahead of its recording units; the others are sent
-    # it before the trial units (below) instead of each building its own
+    # one worker builds the generic model's fast torque evaluator for the trial units (its tables:
+    # OpenSim's path lengths and moment arms, the tendon forces) ahead of its recording units, and
+    # every other builds the model and is sent the evaluator (instead of building its own), between
+    # its recording units (in this process the model unit builds the model and the first trial
+    # unit its evaluator, below)
     surface = executor.later(_model_surface, config["model"])
+    executor.prepare(_warm_model, config["model"], surface)
     units = []
     for rel, file in relative.items():
         key = text_sha256("recording", stages.UNIT_VERSION, rel, hashes[rel], recording_section)
@@ -86,10 +89,6 @@ def run_pipeline(root, relative, hashes, config, *, executor, cache, progress, c
             write_table(out, "failures", table_of(failures, FAILURE_COLUMNS))
         listed = "; ".join(f"{f['file']}: {f['reason']}" for f in failures[:3])
         raise InputError(root, f"no usable recording ({len(failures)} file(s) failed: {listed})")
-
-    # each worker builds the generic model and its fast evaluator for the trial units while this
-    # process computes the activations (in this process the model unit builds it, below)
-    executor.prepare(_warm_model, config["model"])
 
     # 2. activations, study level
     activation_key = text_sha256("activations", stages.UNIT_VERSION,
