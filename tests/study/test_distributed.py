@@ -12,6 +12,9 @@ from __future__ import annotations
 import sys
 from concurrent.futures import ThreadPoolExecutor
 
+import distributed  # noqa: F401  (its configuration defaults loaded before any dask.config.set below: a
+# set block that creates the "distributed" keys deletes them all on exit, the defaults that an import
+# of distributed inside it, e.g. by a local cluster's start, merged in included)
 import numpy as np
 import pandas as pd
 
