@@ -143,8 +143,10 @@ def serial_cpu_accounting(study: Path, out: Path) -> dict:
 
 def cpu_accounting(study: Path, out: Path) -> dict:
     """A ``--workers 2`` run in this process with the CPU seconds of the client and of each worker
-    in each parallel stage (``client.run`` asks the workers at the stage's start and end) and in
-    all: what a machine with both cores free would take, whatever the load of this one
+    in each parallel stage (``client.run`` asks the workers at the stage's start, or when the
+    cluster is up for the first stage, whose first units the client computes while it starts, and
+    at its end; the cut-off's read-back is a stage of its own) and in all: what a machine with
+    both cores free would take, whatever the load of this one
     (``projected_idle_s``: outside the parallel stages the larger of the client's CPU and half of
     the client's and the workers' (their imports and model builds); per stage the larger of its
     busiest worker's CPU and half of all the stage's CPU). A projection, not a measurement: it
