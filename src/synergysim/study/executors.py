@@ -87,6 +87,7 @@ class Deferred:
         self._value, self._done = None, False
 
     def result(self):
+        """The function's result (computed on the first call)."""
         if not self._done:
             self._value, self._done = self._function(*self._args), True
             self._function = self._args = None
@@ -110,6 +111,7 @@ class Submitted:
         return self._future
 
     def result(self):
+        """The function's result, from the worker (waiting for it), or computed here if the worker was lost."""
         from concurrent.futures import CancelledError
 
         from distributed.comm.core import CommClosedError
