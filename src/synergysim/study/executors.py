@@ -79,6 +79,53 @@ def sunk_group(group_function, sink: UnitSink, members: list, arguments: list) -
     return [sink(unit_id, key, value) for (unit_id, key), value in zip(members, values)]
 
 
+class Deferred:
+    """A result computed when first asked for (:meth:`result`), in this process."""
+
+    def __init__(self, function, args):
+        self._function, self._args = function, args
+        self._value, self._done = None, False
+
+    def result(self):
+        """The function's result (computed on the first call)."""
+        if not self._done:
+            self._value, self._done = self._function(*self._args), True
+            self._function = self._args = None
+        return self._value
+
+
+class Submitted:
+    """A result computed on a Dask worker (:meth:`DaskExecutor.later`), submitted as soon as the
+    cluster is up; a worker lost on the way (killed, its connection closed) and it is computed in
+    this process instead. The function's own exception (a bug) is raised by :meth:`result`."""
+
+    def __init__(self, executor, function, args):
+        self._executor, self._function, self._args = executor, function, args
+        self._future = None  # submitted by the executor once its cluster is up (DaskExecutor._when_up)
+        self._local = None
+
+    @property
+    def future(self):
+        """The Dask future (an argument of a task submitted later: its result goes from worker to worker)."""
+        self._executor._submit_waiting()
+        return self._future
+
+    def result(self):
+        """The function's result, from the worker (waiting for it), or computed here if the worker was lost."""
+        from concurrent.futures import CancelledError
+
+        from distributed.comm.core import CommClosedError
+        from distributed.scheduler import KilledWorker
+
+        if self._local is None:
+            try:
+                value = self.future.result()
+            except (KilledWorker, CancelledError, CommClosedError):
+                value = self._function(*self._args)
+            self._local = Deferred(lambda: value, ())
+        return self._local.result()
+
+
 class SerialExecutor:
     description = {"mode": "serial"}
     writes_where_computed = True  # the units' results are cached and written where they run
@@ -89,6 +136,10 @@ class SerialExecutor:
 
     def prepare(self, function, *args):
         pass  # what the units will need is built by the first that needs it, in this process
+
+    def later(self, function, *args) -> "Deferred":
+        """``function(*args)``, computed in this process when its result is first asked for."""
+        return Deferred(function, args)
 
     def close(self, *, wait: bool = True):
         pass
@@ -109,6 +160,7 @@ class DaskExecutor:
         self._closing = None  # the thread that disconnects (close)
         self._prepared = []  # the futures of prepare (kept until the run ends, so they run)
         self._warm_up = []  # each worker imports what the units need (when not forked with them)
+        self._waiting = []  # what later() and prepare() submit once the cluster is up
         # a local cluster's workers see this process's folders: each caches and writes its units'
         # results; a running scheduler's may not, so the results come back to be written here
         self.writes_where_computed = scheduler is None
@@ -122,7 +174,8 @@ class DaskExecutor:
             self.description = {"mode": "dask-scheduler", "scheduler": str(scheduler), "workers": None}
             self._warm_up_workers()
         else:
-            self.description = {"mode": "dask-local-cluster", "workers": int(workers)}
+            # units_in_client: the units this process computed while the cluster started (run)
+            self.description = {"mode": "dask-local-cluster", "workers": int(workers), "units_in_client": 0}
             start_forkserver()  # first: it imports the units' modules in its own process meanwhile
             # the cluster starts (its forkserver importing the units' modules, its workers forked)
             # in a thread of its own, while this process goes on (hashing the inputs); the first
@@ -139,10 +192,8 @@ class DaskExecutor:
             import dask
             from distributed import Client, LocalCluster
 
-            # the workers' statistical profiler costs about 20 % of a unit's time (the GA is pure Python);
             # the workers are forked from a server that has imported the units' modules (start_forkserver)
-            with dask.config.set({"distributed.worker.profile.enabled": False,
-                                  "distributed.worker.multiprocessing-method": "forkserver"}):
+            with dask.config.set({**LOCAL_CLUSTER_CONFIG, "distributed.worker.multiprocessing-method": "forkserver"}):
                 # silence_logs: distributed's own warnings (a nanny killing a worker at shutdown) stay
                 # off stderr; a lost worker is still a failure row (KilledWorker, below)
                 self._cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
@@ -150,6 +201,23 @@ class DaskExecutor:
             self._client = Client(self._cluster)
         except BaseException as error:  # raised where the client is first used
             self._start_error = error
+
+    def _still_starting(self) -> bool:
+        """Whether a local cluster is still starting (its thread running)."""
+        return self._starting is not None and self._starting.is_alive()
+
+    def _when_up(self, action):
+        """``action()`` now if the cluster is up, else once it is (in the order asked, before the
+        next units are submitted: :meth:`_submit_waiting`)."""
+        self._waiting.append(action)
+        if not self._still_starting():
+            self._submit_waiting()
+
+    def _submit_waiting(self):
+        """Submit what :meth:`later` and :meth:`prepare` were asked for so far (waiting for the cluster to be up)."""
+        self.client
+        while self._waiting:
+            self._waiting.pop(0)()
 
     @property
     def client(self):
@@ -176,6 +244,14 @@ class DaskExecutor:
         from distributed.comm.core import CommClosedError
         from distributed.scheduler import KilledWorker
 
+        calls = list(calls)
+        # while a local cluster starts (its workers forked and connecting), this process computes
+        # the first units itself, as a worker would (they cache and write where they run)
+        while calls and self._still_starting():
+            unit_id, args = calls.pop(0)
+            self.description["units_in_client"] += 1
+            yield unit_id, function(*args)
+        self._submit_waiting()  # ahead of the units
         futures = {}
         for unit_id, args in calls:
             futures[self.client.submit(function, *args, pure=False)] = unit_id
@@ -189,17 +265,36 @@ class DaskExecutor:
             yield futures[future], value
 
     def prepare(self, function, *args):
-        """Run ``function(*args)`` once on every worker, after the units already submitted and
-        before those to come if the worker is idle (e.g. build the model the next stage's units
-        need while this process computes the stage between). Its result is not used: a failure
-        is the units' to report (they call the same function)."""
-        try:
-            addresses = list(self.client.scheduler_info()["workers"])
-        except (OSError, TimeoutError):  # a scheduler that cannot be asked: the units build it
-            return
-        for address in addresses:
-            self._prepared.append(self.client.submit(function, *args, workers=[address], allow_other_workers=False,
-                                                     pure=False, priority=-1))
+        """Run ``function(*args)`` once on every worker, ahead of the units it has not started
+        (e.g. build the model a later stage's units need, during an earlier stage). Its result is
+        not used: a failure is the units' to report (they call the same function). An argument
+        that is the result of :meth:`later` is passed as its value, sent from the worker that
+        computed it (``function`` then runs once that is done). While a local cluster starts, it
+        is submitted once the cluster is up (without waiting for it here)."""
+        def submit():
+            values = tuple(arg._future if isinstance(arg, Submitted) else arg for arg in args)
+            try:
+                addresses = list(self.client.scheduler_info()["workers"])
+            except (OSError, TimeoutError):  # a scheduler that cannot be asked: the units build it
+                return
+            for address in addresses:
+                self._prepared.append(self.client.submit(function, *values, workers=[address], allow_other_workers=False,
+                                                         pure=False, priority=1))
+
+        self._when_up(submit)
+
+    def later(self, function, *args) -> Submitted:
+        """``function(*args)`` on a worker, ahead of the units submitted after it (e.g. an analysis
+        that needs only what is known before a stage, run beside the stage's units); its result
+        is asked for with :meth:`Submitted.result`. While a local cluster starts, it is submitted
+        once the cluster is up (without waiting for it here)."""
+        item = Submitted(self, function, args)
+
+        def submit():
+            item._future = self.client.submit(function, *args, pure=False, priority=1)
+
+        self._when_up(submit)
+        return item
 
     def close(self, *, wait: bool = True):
         """Disconnect (and stop a local cluster). ``wait=False``: in a thread of its own, while
@@ -233,6 +328,18 @@ class DaskExecutor:
         if self._closing is not None:
             self._closing.join()
 
+
+#: The Dask settings of a local cluster: the workers' statistical profiler costs about 20 % of a
+#: unit's time (the GA is pure Python); the periodic checks of every server (the event loop's tick
+#: every 20 ms, the system monitor every 0.5 s, the memory monitor every 0.1 s) cost this process
+#: (the scheduler and nannies run here) about 35 ms a second and each worker 16 ms, idle; about 8
+#: and 3 ms with these.
+LOCAL_CLUSTER_CONFIG = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "10s",
+    "distributed.worker.memory.monitor-interval": "500ms",
+}
 
 #: The modules the units run (readers, EMG, the figures' data, the model and OpenSim, the searches).
 UNIT_MODULES = ("synergysim.study.stages", "synergysim.io", "synergysim.emg.trials", "synergysim.emg.activations",
@@ -278,7 +385,7 @@ def make_executor(workers, scheduler):
 
 
 def run_units(kind, units, function, *, executor, cache, progress, counts, group_of=None, group_function=None,
-              keep=None):
+              keep=None, before=None):
     """Run ``units`` (list of (unit_id, key, args)); cached ones are reused, the rest computed and
     cached as each finishes. Returns unit_id -> result, or ``keep(unit_id, result)`` (what the
     run holds of each unit, e.g. without what it has written out; the cache has the whole result).
@@ -290,6 +397,9 @@ def run_units(kind, units, function, *, executor, cache, progress, counts, group
     With a folder cache and an executor whose workers see it (``writes_where_computed``), each
     result is cached and kept where it was computed (:class:`UnitSink`), so ``function``,
     ``group_function`` and ``keep`` must be picklable (module-level functions or their instances).
+
+    ``before(n)``: called with the number of units to compute, after the cached ones are found and
+    before any is submitted (e.g. to start work that runs beside them only when there are some).
     """
     results = {}
     pending = []
@@ -302,6 +412,8 @@ def run_units(kind, units, function, *, executor, cache, progress, counts, group
             results[unit_id] = value if keep is None else keep(unit_id, value)
             counts[kind]["cached"] += 1
             progress.advance(kind, unit_id, "cached")
+    if before is not None:
+        before(len(pending))
     keys = {unit_id: key for unit_id, key, _ in pending}
     sink = UnitSink(kind, str(cache.root), cache.unit_version, keep) if writes_where_computed(executor, cache) else None
     if group_of is None:

@@ -22,10 +22,12 @@ from synergysim.report.figure_data import figure_data_npz, localisation_file_nam
 from synergysim.study import stages
 from synergysim.study.calibration import calibration_mode, tables as calibration_tables
 from synergysim.study.config import section_hash
-from synergysim.study.executors import run_units, study_unit, writes_where_computed
+from synergysim.study.executors import SerialExecutor, run_units, study_unit, writes_where_computed
 from synergysim.study.store import UnitCache, atomic_write_bytes, file_sha256, text_sha256, write_table
 
 FAILURE_COLUMNS = ["file", "stage", "reason"]
+#: Why a resumed run stops when a recording unit it reuses is gone from the cache before its curves are read back.
+GONE_FROM_CACHE = "its recording unit is no longer in the cache (OUT/cache): run again without --resume"
 
 
 def table_of(rows, columns=None) -> pd.DataFrame:
@@ -55,6 +57,13 @@ def run_pipeline(root, relative, hashes, config, *, executor, cache, progress, c
     # 1. recording units: read, localise trials
     recording_config = stages.recording_config(config)
     recording_section = section_hash(recording_config, *recording_config)  # every section the unit reads
+    # one worker builds the generic model's fast torque evaluator for the trial units (its tables:
+    # OpenSim's path lengths and moment arms, the tendon forces) ahead of its recording units, and
+    # every other builds the model and is sent the evaluator (instead of building its own), between
+    # its recording units (in this process the model unit builds the model and the first trial
+    # unit its evaluator, below)
+    surface = executor.later(_model_surface, config["model"])
+    executor.prepare(_warm_model, config["model"], surface)
     units = []
     for rel, file in relative.items():
         key = text_sha256("recording", stages.UNIT_VERSION, rel, hashes[rel], recording_section)
@@ -81,10 +90,6 @@ def run_pipeline(root, relative, hashes, config, *, executor, cache, progress, c
         listed = "; ".join(f"{f['file']}: {f['reason']}" for f in failures[:3])
         raise InputError(root, f"no usable recording ({len(failures)} file(s) failed: {listed})")
 
-    # each worker builds the generic model and its fast evaluator for the trial units while this
-    # process computes the activations (in this process the model unit builds it, below)
-    executor.prepare(_warm_model, config["model"])
-
     # 2. activations, study level
     activation_key = text_sha256("activations", stages.UNIT_VERSION,
                                  *sorted(key for rel, key, _ in units if rel in set(file_of.values())),
@@ -94,12 +99,19 @@ def run_pipeline(root, relative, hashes, config, *, executor, cache, progress, c
     def full_activity(rid):  # a recording's share with its feature curves, back from the unit cache
         value = cache.peek("recording", unit_key[file_of[rid]])
         if value is UnitCache.MISSING:
-            raise InputError(rid, "its recording unit is no longer in the cache (OUT/cache): run again without --resume")
+            raise InputError(rid, GONE_FROM_CACHE)
         return next(part for part in value["recordings"] if part["id"] == rid)["activity"]
 
+    at_cutoff = None
+    if writes_where_computed(executor, cache) and not isinstance(executor, SerialExecutor):
+        # the workers read the feature curves back from the unit cache, each a share of the recordings
+        def at_cutoff(activities, cutoff_hz):
+            return _activities_at_cutoff(activities, cutoff_hz, {rid: unit_key[file_of[rid]] for rid in good},
+                                         executor=executor, cache=cache)
+
     activations = study_unit("activations", activation_key, lambda: stages.study_activations(
-        [part["activity"] for part in good.values()], config, where=str(root), full_activity=full_activity),
-        cache=cache, progress=progress, counts=counts)
+        [part["activity"] for part in good.values()], config, where=str(root), full_activity=full_activity,
+        at_cutoff=at_cutoff), cache=cache, progress=progress, counts=counts)
     for part in good.values():  # each recording's share is in the table now
         part.pop("activity", None)
     for rel, reason in activations["failures"].items():
@@ -135,10 +147,19 @@ def run_pipeline(root, relative, hashes, config, *, executor, cache, progress, c
         stems = _opensim_stems(sorted(good))
         # the units write their OpenSim files into OUT/opensim/ where they run, when they cache there
         opensim_folder = out / "opensim" if out is not None and writes_where_computed(executor, cache) else None
+        # the analyses that read only the activations (correlations, synergies) run beside the
+        # trial units when there are any to compute (on a worker, ahead of them; serial: when needed)
+        beside: dict = {}
+
+        def start_analyses(pending: int):
+            if pending:
+                beside["analyses"] = executor.later(stages.activation_analyses, activation_table,
+                                                    {name: config[name] for name in ("correlations", "synergies")})
+
         trial_results, trial_units = _trial_results(activation_table, config, model_section, subject_models,
                                                     calibration, executor=executor, cache=cache, progress=progress,
                                                     counts=counts, keep=_TrialKeeper(out, stems),
-                                                    opensim_folder=opensim_folder, stems=stems)
+                                                    opensim_folder=opensim_folder, stems=stems, before=start_analyses)
     rows = {name: [] for name in ("torques", "torque_muscles", "evolved", "comparison")}
     opensim_files = {}
     for unit_id, _, _ in trial_units:
@@ -173,8 +194,9 @@ def run_pipeline(root, relative, hashes, config, *, executor, cache, progress, c
     # content of the tables they read and their own configuration sections
     analysis_key = text_sha256("analyses", stages.UNIT_VERSION, table_hash(tables["activations"]),
                                table_hash(tables["torques"]), section_hash(config, "correlations", "synergies", "submaximal"))
-    analyses = dict(study_unit("analyses", analysis_key, lambda: stages.study_analyses(tables, config),
-                                cache=cache, progress=progress, counts=counts))
+    analyses = dict(study_unit("analyses", analysis_key, lambda: stages.study_analyses(
+        tables, config, of_activations=beside["analyses"].result() if "analyses" in beside else None),
+        cache=cache, progress=progress, counts=counts))
     notes = calibration_notes + [f"{name} not computed: {reason}" for name, reason in analyses.pop("failures", {}).items()]
     for note in notes:
         progress.warn(note)
@@ -227,6 +249,50 @@ def run_pipeline(root, relative, hashes, config, *, executor, cache, progress, c
             "osim": {s: text_sha256(entry["osim"].hex()) for s, entry in calibration["subjects"].items()},
         }
     return tables, extras
+
+
+#: How many shares of the recordings the workers read back (a few per worker: even at the end).
+AT_CUTOFF_SHARES = 4
+
+
+def _activities_at_cutoff(activities, cutoff_hz: float, keys: dict, *, executor, cache) -> list:
+    """Each recording's activity share with its features at ``cutoff_hz``
+    (:func:`synergysim.emg.activations.features_at_cutoff`) from its curves in the unit cache, read
+    back by the executor's workers (``keys``: recording id -> its recording unit's cache key), in
+    the order of ``activities``."""
+    from synergysim.emg.activations import features_at_cutoff
+
+    done, wanted = {}, []
+    for activity in activities:
+        if activity.curves is None:
+            wanted.append((activity.rid, keys[activity.rid]))
+        else:  # its curves are here (e.g. none to drop)
+            done[activity.rid] = features_at_cutoff(activity, cutoff_hz)
+    shares = [wanted[i::AT_CUTOFF_SHARES] for i in range(AT_CUTOFF_SHARES) if wanted[i::AT_CUTOFF_SHARES]]
+    calls = [(index, (str(cache.root), cache.unit_version, share, cutoff_hz)) for index, share in enumerate(shares)]
+    for index, values in executor.run(_read_at_cutoff, calls):
+        if isinstance(values, dict) and "failure" in values:  # a worker lost: its share read here
+            values = _read_at_cutoff(*calls[index][1])
+        if isinstance(values, dict):  # an entry gone from the cache
+            raise InputError(values["rid"], values["missing"])
+        done.update((value.rid, value) for value in values)
+    return [done[activity.rid] for activity in activities]
+
+
+def _read_at_cutoff(cache_root: str, unit_version: str, share: list, cutoff_hz: float):
+    """:func:`_activities_at_cutoff`'s task: the recordings of ``share`` (``[(recording id, cache
+    key)]``) at the cut-off, or ``{"rid", "missing"}`` for one whose unit is no longer in the cache."""
+    from synergysim.emg.activations import features_at_cutoff
+
+    cache = UnitCache(cache_root, unit_version=unit_version)
+    values = []
+    for rid, key in share:
+        value = cache.peek("recording", key)
+        if value is UnitCache.MISSING:
+            return {"rid": rid, "missing": GONE_FROM_CACHE}
+        values.append(features_at_cutoff(next(part for part in value["recordings"] if part["id"] == rid)["activity"],
+                                         cutoff_hz))
+    return values
 
 
 def _calibration_method_text() -> str:
@@ -312,11 +378,11 @@ class _TrialKeeper:
 
 
 def _trial_results(activation_table, config, model_section, subject_models, calibration, *, executor, cache,
-                   progress, counts, keep=None, opensim_folder=None, stems=None):
+                   progress, counts, keep=None, opensim_folder=None, stems=None, before=None):
     """The trial units (torque, OpenSim files, evolved patterns) of every trial: each calibrated
     subject's on its calibrated model with its calibrated activations, the others on the generic model.
     With ``opensim_folder``, each unit writes its OpenSim files there itself (``<stem>_trial<n>_...``,
-    ``stems`` by recording; not part of the unit's key)."""
+    ``stems`` by recording; not part of the unit's key). ``before``: :func:`run_units`'."""
     from synergysim.study.calibration import calibrated_activations
 
     base_config = {"model": config["model"], "torque": config["torque"], "evolve": config["evolve"]}
@@ -345,16 +411,29 @@ def _trial_results(activation_table, config, model_section, subject_models, cali
         target = None if opensim_folder is None else (str(opensim_folder), f"{stems[rel]}_trial{int(trial)}")
         trial_units.append((unit_id, key, (payload, trial_config, target)))
     results = run_units("trial", trial_units, stages.trial_unit, executor=executor, cache=cache, progress=progress,
-                         counts=counts, group_of=_trial_group, group_function=_trials_of_group, keep=keep)
+                         counts=counts, group_of=_trial_group, group_function=_trials_of_group, keep=keep,
+                         before=before)
     return results, trial_units
 
 
-def _warm_model(model_options: dict) -> None:
-    """Build the model of a ``[model]`` section and its fast torque evaluator, as the trial units
-    will on this worker (both cached per thread, :func:`stages.knee_model`)."""
-    from synergysim.protocol import knee_torque_function
+def _model_surface(model_options: dict):
+    """The fast torque evaluator of the model of a ``[model]`` section
+    (:func:`synergysim.protocol.fast.torque_surface`, built on this thread's model,
+    :func:`stages.knee_model`)."""
+    from synergysim.protocol.fast import torque_surface
 
-    knee_torque_function(stages.knee_model(model_options))
+    return torque_surface(stages.knee_model(model_options))
+
+
+def _warm_model(model_options: dict, surface=None) -> None:
+    """Build the model of a ``[model]`` section, as the trial units will on this worker (cached
+    per thread, :func:`stages.knee_model`), with ``surface`` as its fast torque evaluator (the
+    tables of :func:`_model_surface`, built on another worker for the same options), else built here."""
+    model = stages.knee_model(model_options)
+    if surface is not None and surface.model is not model:  # a copy sent from another worker
+        surface.model = model  # its tables are this model's (the same options): its own model, not the copy's
+        model.cached("surface", lambda: surface)
+    _model_surface(model_options)
 
 
 def _trial_group(unit_id: str) -> str:
