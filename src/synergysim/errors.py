@@ -34,6 +34,11 @@ class InputError(ValueError):
         self.reason = reason
         super().__init__(f"{self.source}: {reason}" if self.source else reason)
 
+    def __reduce__(self):
+        """Rebuilt from its source and reason (an error raised on a Dask worker reaches the client
+        whole: ``ValueError`` pickles its message alone, which this ``__init__`` cannot take)."""
+        return type(self), (self.source, self.reason)
+
 
 def check_option(name: str, value, allowed) -> None:
     """Raise :class:`InputError` unless ``value`` is one of ``allowed``.
