@@ -62,3 +62,25 @@ def test_batched_option_takes_auto_or_a_boolean():
     with pytest.raises(InputError, match="allowed values"):
         merge_config(as_config(None), {"evolve": {"batched": 1}})
     assert merge_config(as_config(None), {"evolve": {"batched": False}})["evolve"]["batched"] is False
+
+
+def test_a_subjects_recordings_are_searched_together_with_each_trials_own_result(serial_run):
+    from synergysim.study import pipeline
+
+    activations = serial_run[0].tables["activations"]
+    groups = pipeline.search_groups(activations)
+    subject_of = dict(zip(activations["recording"], activations["subject"].astype(str)))
+    assert set(groups) == set(subject_of)
+    for group in set(groups.values()):  # one subject per group, RECORDINGS_PER_SEARCH at most
+        members = [r for r, g in groups.items() if g == group]
+        assert len({subject_of[r] for r in members}) == 1 and len(members) <= pipeline.RECORDINGS_PER_SEARCH
+    for subject in set(subject_of.values()):  # a subject's recordings (4 or fewer here) share one group
+        assert len({groups[r] for r, s in subject_of.items() if s == subject}) == 1
+    recordings = sorted(r for r, s in subject_of.items() if s == subject_of["Supine/60deg/p1/p1_60deg.csv"])
+    assert len(recordings) >= 2
+    config = _config()
+    payloads = [payload for recording in recordings[:2] for payload in _payloads(serial_run, recording)]
+    together = stages.trials_unit(payloads, config)
+    apart = [value for recording in recordings[:2] for value in stages.trials_unit(_payloads(serial_run, recording), config)]
+    for table in ("torques", "evolved", "comparison"):
+        pd.testing.assert_frame_equal(_rows(together, table), _rows(apart, table), check_exact=True)

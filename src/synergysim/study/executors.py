@@ -137,6 +137,9 @@ class SerialExecutor:
     def prepare(self, function, *args):
         pass  # what the units will need is built by the first that needs it, in this process
 
+    def wait_prepared(self):
+        pass
+
     def later(self, function, *args) -> "Deferred":
         """``function(*args)``, computed in this process when its result is first asked for."""
         return Deferred(function, args)
@@ -282,6 +285,19 @@ class DaskExecutor:
                                                          pure=False, priority=1))
 
         self._when_up(submit)
+
+    def wait_prepared(self):
+        """Wait until what :meth:`prepare` submitted has run on every worker (before the units
+        that need it are submitted: a worker would otherwise start one and build its own). A
+        worker lost meanwhile is not waited for (its units build what they need)."""
+        from distributed import wait
+
+        self._submit_waiting()
+        if self._prepared:
+            try:
+                wait(self._prepared)
+            except (OSError, TimeoutError):  # a scheduler gone: the units say so
+                pass
 
     def later(self, function, *args) -> Submitted:
         """``function(*args)`` on a worker, ahead of the units submitted after it (e.g. an analysis

@@ -155,6 +155,7 @@ def run_pipeline(root, relative, hashes, config, *, executor, cache, progress, c
             if pending:
                 beside["analyses"] = executor.later(stages.activation_analyses, activation_table,
                                                     {name: config[name] for name in ("correlations", "synergies")})
+                executor.wait_prepared()  # every worker has the model's evaluator before its first trial unit
 
         trial_results, trial_units = _trial_results(activation_table, config, model_section, subject_models,
                                                     calibration, executor=executor, cache=cache, progress=progress,
@@ -410,9 +411,10 @@ def _trial_results(activation_table, config, model_section, subject_models, cali
         key = text_sha256("trial", stages.UNIT_VERSION, unit_id, json.dumps(payload, sort_keys=True, default=str), section)
         target = None if opensim_folder is None else (str(opensim_folder), f"{stems[rel]}_trial{int(trial)}")
         trial_units.append((unit_id, key, (payload, trial_config, target)))
+    group_of_recording = search_groups(activation_table)
     results = run_units("trial", trial_units, stages.trial_unit, executor=executor, cache=cache, progress=progress,
-                         counts=counts, group_of=_trial_group, group_function=_trials_of_group, keep=keep,
-                         before=before)
+                         counts=counts, group_of=lambda unit_id: group_of_recording[unit_id.rsplit("#", 1)[0]],
+                         group_function=_trials_of_group, keep=keep, before=before)
     return results, trial_units
 
 
@@ -436,14 +438,29 @@ def _warm_model(model_options: dict, surface=None) -> None:
     _model_surface(model_options)
 
 
-def _trial_group(unit_id: str) -> str:
-    """The group a trial unit is computed in: its recording (``file#trial`` -> ``file``)."""
-    return unit_id.rsplit("#", 1)[0]
+#: At most this many of a subject's recordings have their trials computed in one call, their GA
+#: runs batched together: 4 recordings in one call cost about 0.7x of a call each (bench_fitness,
+#: issue 22), and a call is one task of a worker, so a few per subject keep two workers busy to the end.
+RECORDINGS_PER_SEARCH = 4
+
+
+def search_groups(activation_table) -> dict[str, str]:
+    """The group each recording's trial units are computed in: ``recording -> group``, the
+    subject's recordings (one model per subject: the generic one or its calibrated one) in their
+    order, :data:`RECORDINGS_PER_SEARCH` at most per group. Each trial's result does not depend on
+    its group (its runs keep their own seeds, :func:`stages.trials_unit`)."""
+    groups = {}
+    pairs = activation_table[["subject", "recording"]].drop_duplicates()
+    for subject, part in pairs.groupby(pairs["subject"].astype(str), sort=True):
+        recordings = sorted(part["recording"].astype(str))
+        for index, recording in enumerate(recordings):
+            groups[recording] = f"{subject}/{index // RECORDINGS_PER_SEARCH}"
+    return groups
 
 
 def _trials_of_group(arguments) -> list[dict]:
-    """The trial units of one recording (``[(payload, config, OpenSim files' target), ...]``, one
-    model) in one call (:func:`stages.trials_unit`: its searches batched)."""
+    """The trial units of a group of recordings (``[(payload, config, OpenSim files' target),
+    ...]``, one subject, one model) in one call (:func:`stages.trials_unit`: its searches batched)."""
     return stages.trials_unit([payload for payload, _, _ in arguments], arguments[0][1],
                               opensim_targets=[target for _, _, target in arguments])
 
