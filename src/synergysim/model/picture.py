@@ -156,6 +156,21 @@ def _segment_normal(joints, segment: str, side: int) -> np.ndarray:
     return side * np.array([-direction[1], direction[0]]) / length
 
 
+def label_place(joints, points, label: str, placed: list) -> tuple[np.ndarray, np.ndarray, float]:
+    """Where the leg picture names a muscle: ``(anchor, normal, offset)``, the point along its
+    path (``points``, m) the name is tied to, the unit normal it moves away along and how far
+    (typographic points: 11, plus 11 for each name already placed close by on the same side, so
+    names do not collide). ``placed`` holds the names placed so far and is extended with this one
+    (the page's SVG, :func:`synergysim.report.charts.leg_chart`, places them the same way)."""
+    fraction, segment, side = _LABEL_AT.get(label, (0.5, "thigh", 1))
+    anchor = _point_along(np.asarray(points, dtype=float), fraction)
+    normal = _segment_normal(joints, segment, side)
+    crowd = sum(1 for other, other_normal in placed
+                if other_normal == tuple(normal) and np.linalg.norm(other - anchor) < 0.1)
+    placed.append((anchor, tuple(normal)))
+    return anchor, normal, 11.0 + 11.0 * crowd
+
+
 def _point_along(points, fraction: float) -> np.ndarray:
     """The point at ``fraction`` of a polyline's length from its first point."""
     steps = np.linalg.norm(np.diff(points, axis=0), axis=1)
@@ -216,13 +231,7 @@ def draw_leg(geometry: Mapping, *, counter_torque_nm: float | None = None, title
         axes.plot(points_m[:, 0], points_m[:, 1], color=colour, lw=2.5 if label else 1.5, zorder=2)
         if label is None:  # a muscle that follows its synergists (vastus intermedius, ...): drawn thinner, not named
             continue
-        fraction, segment, side = _LABEL_AT.get(label, (0.5, "thigh", 1))
-        anchor = _point_along(points_m, fraction)
-        normal = _segment_normal(joints, segment, side)
-        crowd = sum(1 for other, other_normal in placed
-                    if other_normal == tuple(normal) and np.linalg.norm(other - anchor) < 0.1)
-        placed.append((anchor, tuple(normal)))
-        distance = 11 + 11 * crowd  # points away from the path, stacked where names would collide
+        anchor, normal, distance = label_place(joints, points_m, label, placed)  # stacked where names would collide
         axes.annotate(label, anchor, fontsize=9, fontweight="bold", color=colour,
                       xytext=tuple(distance * normal), textcoords="offset points", ha="center", va="center", zorder=4)
     if "hip" in joints and "knee" in joints and geometry.get("bed", True):  # the bed under the thigh, ending before the knee

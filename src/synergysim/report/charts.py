@@ -308,7 +308,7 @@ def leg_chart(leg: dict | None) -> dict | None:
         return None
     from matplotlib import colormaps
 
-    from synergysim.model.picture import _LABEL_AT, _point_along, _segment_normal
+    from synergysim.model.picture import label_place
 
     geometry = leg["geometry"]
     joints = {key: [float(v) for v in xy] for key, xy in geometry["joints"].items()}
@@ -322,12 +322,8 @@ def leg_chart(leg: dict | None) -> dict | None:
         muscle = {"name": str(name), "points": points.tolist(), "activation": activation,
                   "colour": _hex(coolwarm(min(max(activation, 0.0), 1.0))), "label": label}
         if label is not None:  # named beside its path, as draw_leg does
-            fraction, segment, side = _LABEL_AT.get(label, (0.5, "thigh", 1))
-            anchor, normal = _point_along(points, fraction), _segment_normal(joints, segment, side)
-            crowd = sum(1 for other, other_normal in placed
-                        if other_normal == tuple(normal) and np.linalg.norm(other - anchor) < 0.1)
-            placed.append((anchor, tuple(normal)))
-            muscle.update(anchor=[float(v) for v in anchor], normal=[float(v) for v in normal], offset=11 + 11 * crowd)
+            anchor, normal, offset = label_place(joints, points, label, placed)
+            muscle.update(anchor=[float(v) for v in anchor], normal=[float(v) for v in normal], offset=offset)
         muscles.append(muscle)
     chain = [joints[k] for k in ("hip", "knee", "ankle", "toe") if k in joints]
     bed = None
