@@ -80,7 +80,9 @@ def read_table(out, name: str) -> pd.DataFrame:
         written = _WRITTEN.get(path.absolute())
         if written is not None and written[0] == data:
             return written[1].copy()
-        frame = pd.read_parquet(io.BytesIO(data), page_checksum_verification=True)
+        # one thread: a page failing its checksum while pyarrow's other threads still decode the
+        # file's other columns left them running when the CLI exits (std::terminate, exit -6)
+        frame = pd.read_parquet(io.BytesIO(data), page_checksum_verification=True, use_threads=False)
         stored = (pq.read_schema(io.BytesIO(data)).metadata or {}).get(DIGEST_KEY)
     except _parquet_errors() as error:
         raise InputError(path, f"damaged: not a readable Parquet table ({type(error).__name__}: "
