@@ -184,6 +184,30 @@ def test_a_starting_local_cluster_leaves_the_first_units_to_this_process_and_lat
             executor.close()
 
 
+def _parse_threads() -> int:
+    import pandas as pd
+
+    return pd.get_option("mode.max_threads")
+
+
+def test_local_workers_parse_on_their_share_of_the_cores():
+    """pandas splits a CSV parse over every core by default; each of a local cluster's N workers
+    gets cpu_count // N threads (at least 1), this process keeps pandas' default."""
+    import os
+
+    import dask
+
+    default = _parse_threads()
+    with dask.config.set(CLUSTER_CONFIG):
+        executor = executors.make_executor(2, None)
+        try:
+            threads = executor.client.run(_parse_threads)
+        finally:
+            executor.close()
+    assert sorted(threads.values()) == [max(1, (os.cpu_count() or 1) // 2)] * 2
+    assert _parse_threads() == default
+
+
 def test_a_worker_sent_the_evaluator_another_built_uses_its_tables_and_builds_none(monkeypatch):
     """The trial units' fast torque evaluator is built once, on one worker, and sent to the others
     (pickled by Dask: its tables, and a model without its OpenSim objects): a worker that receives

@@ -13,6 +13,7 @@ process caches and writes them.
 from __future__ import annotations
 
 import logging
+import os
 import threading
 from dataclasses import dataclass
 from typing import Callable
@@ -202,6 +203,9 @@ class DaskExecutor:
                 self._cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                              host="127.0.0.1", dashboard_address=None, silence_logs=logging.ERROR)
             self._client = Client(self._cluster)
+            from synergysim.study.worker_plugins import ParseThreads
+
+            self._client.register_plugin(ParseThreads(max(1, (os.cpu_count() or 1) // workers)))
         except BaseException as error:  # raised where the client is first used
             self._start_error = error
 
