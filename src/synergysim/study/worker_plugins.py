@@ -8,9 +8,9 @@ from distributed.diagnostics.plugin import WorkerPlugin
 class ParseThreads(WorkerPlugin):
     """A Dask worker plugin: pandas parses a CSV file on at most ``threads`` threads in each
     worker (``mode.max_threads``). pandas splits a large file over every core by default; with one
-    worker per core that is threads fighting for the cores the other workers use (about a third
-    more CPU per recording unit at --workers 2 on 2 cores), so a local cluster gives each worker its
-    share of the cores."""
+    worker per core those threads take the cores the other workers use (two processes parsing the
+    paper-scale study's files side by side on 2 cores: 0.94 s with pandas' default, 0.80 s with one
+    thread each; benchmarks/README.md), so a local cluster gives each worker its share of the cores."""
 
     name = "synergysim-parse-threads"
 
