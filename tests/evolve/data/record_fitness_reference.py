@@ -10,10 +10,23 @@ Re-run only when a result is meant to change: ``python tests/evolve/data/record_
 
 from __future__ import annotations
 
+import importlib.util
 import json
 from pathlib import Path
 
 import numpy as np
+
+
+def _knee_reference_module():
+    """``record_knee_reference.py`` beside this file (its ``_result``: a GA result as JSON data)."""
+    path = Path(__file__).with_name("record_knee_reference.py")
+    spec = importlib.util.spec_from_file_location("record_knee_reference", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+_result = _knee_reference_module()._result
 
 NATURAL = [0.8, 1.0, 0.7, 0.1, 0.15, 0.1, 0.05]
 GA = {"generations": 6, "population": 20}
@@ -47,19 +60,6 @@ def resting_cases(knee):
     start[120:140] = np.linspace(lo, hi, 20)  # one pattern from starts across the range
     counter[120:140] = 60.0
     return A, start, counter
-
-
-def _result(r) -> dict:
-    return {
-        "activations": np.asarray(r.activations).tolist(),
-        "population": np.asarray(r.population).tolist(),
-        "knee_torque_nm": r.knee_torque_nm,
-        "resting_angle_deg": r.resting_angle_deg,
-        "fitness": r.fitness,
-        "history": r.history,
-        "n_evaluations": r.n_evaluations,
-        "equilibrium_stable": r.info["equilibrium_stable"],
-    }
 
 
 def record() -> dict:
