@@ -367,12 +367,19 @@ class StaticRestingAngle:
         Grid step for bracketing zeros (degrees); zeros closer together than this may be missed.
     tolerance_deg : float, default=1e-4
         Root tolerance (degrees).
+    compiled : bool, default=True
+        With a torque function that has per-pattern torques (the fast evaluator's), walk the grid
+        and evaluate the torques in its compiled loops (``synergysim.protocol._kernels``): the
+        same resting angles bit for bit (``tests/protocol/test_kernels.py``); False: numpy's
+        operations, the reference they are held to.
     """
 
     name = "static"
 
-    def __init__(self, torque_function: TorqueFunction, *, step_deg: float = 1.0, tolerance_deg: float = 1e-4):
+    def __init__(self, torque_function: TorqueFunction, *, step_deg: float = 1.0, tolerance_deg: float = 1e-4,
+                 compiled: bool = True):
         self.torque_function = torque_function
+        self.compiled = bool(compiled)
         # True where a positive torque drives the angle up: N is negated to drive it down
         self._negate = torque_angle_sign(torque_function) > 0
         self.step_deg = float(step_deg)
@@ -394,13 +401,15 @@ class StaticRestingAngle:
         return -net if self._negate else net
 
     def _muscle(self, A):
-        """``(muscle, on_grid, bounds)`` for patterns ``A``: ``muscle(angle_deg (N,), rows (N,))``
+        """``(muscle, on_grid, bounds, walk, refine)`` for patterns ``A``: ``muscle(angle_deg (N,), rows (N,))``
         the muscle torque of patterns ``A[rows]`` at the angles; ``on_grid(index (c, m), rows
         (m,), inside)`` that of pattern ``rows[j]`` at the grid angles ``index[:, j]`` (where
         ``inside``, 0 elsewhere, or anything: ignored there); ``bounds`` the evaluator's bounds
         of the torque over blocks of grid angles, ``(of_rows, at_blocks, block)``: ``of_rows(rows)``
         those of every block, ``at_blocks(rows, blocks)`` those of one block per pattern (None
-        when the evaluator has no such call) and the block size; or None.
+        when the evaluator has no such call) and the block size; or None; ``walk`` and ``refine``
+        the evaluator's compiled walk along the grid and root finding (``PatternTorques.walk``,
+        ``PatternTorques.refine``, the latter with the torque function's gravity spline), or None.
 
         Through the torque function's per-pattern evaluator when it has one
         (``pattern_torques(A, grid_deg=grid)``, e.g. the fast evaluator's: each pattern carried
@@ -408,12 +417,24 @@ class StaticRestingAngle:
         through ``muscle_torque`` (no bounds).
         """
         make = getattr(self.torque_function, "pattern_torques", None)
-        curves = make(A, grid_deg=self._grid) if make is not None else None
+        if make is None:
+            curves = None
+        else:  # the compiled loops are the evaluator's default
+            curves = make(A, grid_deg=self._grid) if self.compiled else make(A, grid_deg=self._grid, compiled=False)
         if curves is not None:
             has_bounds = callable(getattr(curves, "grid_bounds", None))
+            walk = getattr(curves, "walk", None) if self.compiled else None
+            refine = None
+            spline = getattr(self.torque_function, "gravity_spline", None)
+            spline = spline() if spline is not None and self.compiled else None
+            if spline is not None and callable(getattr(curves, "refine", None)):
+                def refine(rows, lo, hi, counter, f_lo, f_hi):
+                    return curves.refine(rows, lo, hi, f_lo, f_hi, counter, gravity_spline=spline,
+                                         negate=self._negate, tolerance_deg=self.tolerance_deg)
             return ((lambda angle, rows: np.asarray(curves.muscle_torque(angle, rows), dtype=float)),
                     (lambda index, rows, inside: np.asarray(curves.grid_torque(index, rows), dtype=float)),
-                    (curves.grid_bounds, getattr(curves, "block_bounds", None), curves.block) if has_bounds else None)
+                    (curves.grid_bounds, getattr(curves, "block_bounds", None), curves.block) if has_bounds else None,
+                    walk, refine)
 
         def muscle(angle, rows):
             return np.asarray(self.torque_function.muscle_torque(angle, A[rows]), dtype=float)
@@ -424,7 +445,7 @@ class StaticRestingAngle:
             out[inside] = muscle(self._grid[index[inside]], rows[column])
             return out
 
-        return muscle, on_grid, None
+        return muscle, on_grid, None, None, None
 
     def _net(self, muscle, angle, rows, counter):
         """:meth:`net_torque` of patterns ``rows`` through ``muscle`` (see :meth:`_muscle`)."""
@@ -437,7 +458,7 @@ class StaticRestingAngle:
         n = A.shape[0]
         lo, hi = self.angle_range_deg
         start = float(start_angle_deg)
-        muscle, on_grid, _ = self._muscle(A)
+        muscle, on_grid, *_ = self._muscle(A)
         everyone = np.arange(n)
         net_start = self._net(muscle, np.full(n, start), everyone, counter_torque_nm)
         # net torque on the grid (grid angles x patterns), one vectorised call
@@ -500,7 +521,7 @@ class StaticRestingAngle:
         lo, hi = self.angle_range_deg
         start = np.broadcast_to(np.asarray(start_angle_deg, dtype=float), (n,)).copy()
         counter = np.broadcast_to(np.asarray(counter_torque_nm, dtype=float), (n,)).copy()
-        muscle, on_grid, bounds = self._muscle(A)
+        muscle, on_grid, bounds, walk, compiled_refine = self._muscle(A)
         start_torque = muscle(start, np.arange(n))
         net_start = self._down(start_torque + np.asarray(self.torque_function.gravity_moment(start), dtype=float) - counter)
         grid = self._grid
@@ -516,6 +537,18 @@ class StaticRestingAngle:
         bracket_lo = np.full(n, np.nan)
         bracket_hi = np.full(n, np.nan)
         pending = np.flatnonzero((extend | flex) & (first >= 0) & (first <= last))
+        walked = None if walk is None else walk(grid, self._gravity_grid, pending, first, direction, sign, counter,
+                                                start, net_start, negate=self._negate)
+        if walked is not None:  # the compiled walk: every grid angle in turn, the same first zero
+            bracket_lo, bracket_hi, net_lo, net_hi = walked
+            todo = np.flatnonzero(np.isfinite(bracket_lo))
+            if todo.size:
+                known = np.isfinite(net_lo[todo]).all() and np.isfinite(net_hi[todo]).all()
+                found = (compiled_refine(todo, bracket_lo[todo], bracket_hi[todo], counter[todo], net_lo[todo],
+                                         net_hi[todo]) if compiled_refine is not None and known else None)
+                resting[todo] = found if found is not None else self._refine(
+                    muscle, todo, bracket_lo[todo], bracket_hi[todo], counter[todo], f_lo=net_lo[todo], f_hi=net_hi[todo])
+            return resting, start_torque
         steps_inside = np.where(extend, first + 1, last - first + 1)  # grid angles ahead of each pattern
         # grid angles where bounds of the torque show the net torque still drives the motion: no
         # zero there, not evaluated (all of them: no zero before the range's end)

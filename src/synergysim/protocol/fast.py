@@ -378,23 +378,29 @@ class TorqueSurface:
         force, _, arms = self._on_grid(np.broadcast_to(angle, shape), muscle_act, fibre=False)
         return (arms * force).sum(axis=-1)
 
-    def pattern_torques(self, activations, *, grid_deg=None) -> "PatternTorques | None":
+    def pattern_torques(self, activations, *, grid_deg=None, compiled: bool = True) -> "PatternTorques | None":
         """The muscle torque of fixed patterns at any angles and at the angles of ``grid_deg``
         (:class:`PatternTorques`): what :meth:`muscle_torque` gives, bit for bit, with each
-        pattern's activation cells found once. None without the activation table
+        pattern's activation cells found once (``compiled``: in the compiled loops of
+        ``synergysim.protocol._kernels``, else in numpy). None without the activation table
         (``activation_step=None``: every call solves the equilibrium)."""
         if self.activation_step is None:
             return None
-        return PatternTorques(self, activations, grid_deg=grid_deg)
+        return PatternTorques(self, activations, grid_deg=grid_deg, compiled=compiled)
 
     def gravity_moment(self, angle_deg) -> np.ndarray:
         """Gravity moment about the joint, N·m, task-positive (interpolated, 1 deg table)."""
         angle = self.model.check_angle(angle_deg)
-        from scipy.interpolate import CubicSpline
+        return self.gravity_spline()(angle)
 
+    def gravity_spline(self):
+        """The cubic spline (``scipy.interpolate.CubicSpline`` of the 1 deg table) that
+        :meth:`gravity_moment` evaluates."""
         if not hasattr(self, "_gravity_spline"):
+            from scipy.interpolate import CubicSpline
+
             self._gravity_spline = CubicSpline(self._gravity_angles, self._gravity)
-        return self._gravity_spline(angle)
+        return self._gravity_spline
 
     def max_torques(self, angle_deg) -> dict:
         """Maximal isometric torque of the task's agonists and of its antagonists at 1, N·m
@@ -453,6 +459,13 @@ class TorqueSurface:
         return data
 
 
+def _kernels():
+    """``synergysim.protocol._kernels``, imported on first use (numba's import costs about 0.2 s)."""
+    from synergysim.protocol import _kernels
+
+    return _kernels
+
+
 def _corners(table, corner):
     """The four corners of the (angle, level, muscle) ``table`` around the flat indices
     ``corner`` of the lower ones: (angle, level), (angle, level + 1), (angle + 1, level),
@@ -501,12 +514,17 @@ class PatternTorques:
         Activations in [0, 1], the task's channels (``surface.channels``).
     grid_deg : array, shape (n_grid,), optional
         Angles (degrees, inside the model's range) :meth:`grid_torque` evaluates at.
+    compiled : bool, default=True
+        Evaluate in the compiled loops of ``synergysim.protocol._kernels`` (the same bits,
+        ``tests/protocol/test_kernels.py``; a model of more than
+        ``synergysim.protocol._kernels.MAX_MUSCLES`` muscles uses numpy); False: numpy's
+        operations, the reference they are held to. :meth:`walk` needs them.
     """
 
     #: grid angles per block of :meth:`grid_bounds`
     block = 8
 
-    def __init__(self, surface: TorqueSurface, activations, *, grid_deg=None):
+    def __init__(self, surface: TorqueSurface, activations, *, grid_deg=None, compiled: bool = True):
         _, muscle_act = surface._model_activations(np.atleast_2d(np.asarray(activations, dtype=float)))
         if muscle_act.ndim != 2:
             raise InputError("activations", f"expected one pattern per row (n_patterns, {len(surface.channels)}), "
@@ -521,6 +539,8 @@ class PatternTorques:
         self._grid = self._bounds = None
         if grid_deg is not None:
             self._grid, self._bounds = surface._grid_tables(grid_deg, self.block)
+        # the compiled loops (synergysim.protocol._kernels: the same bits) for up to MAX_MUSCLES muscles
+        self.compiled = bool(compiled) and n_names <= _kernels().MAX_MUSCLES
 
     def muscle_torque(self, angle_deg, rows) -> np.ndarray:
         """Muscle torque (N·m, task-positive) of pattern ``rows[j]`` at ``angle_deg[j]``.
@@ -530,6 +550,12 @@ class PatternTorques:
         """
         surface = self._surface
         n_levels, n_names = surface._force_table.shape[1:]
+        if self.compiled:
+            angles = surface.angles_deg
+            return _kernels().torque_at_angles(
+                surface._force_table.reshape(-1), n_levels, n_names, float(angles[0]), float(angles[1] - angles[0]),
+                surface._arms, self._column, self._one_minus_fraction, self._fraction,
+                np.ascontiguousarray(angle_deg, dtype=float), np.ascontiguousarray(rows, dtype=np.int64))
         i, du = surface._angle_cells(np.asarray(angle_deg, dtype=float))
         corner = (i * (n_levels * n_names))[:, None] + self._column[rows]
         force = _blend(1 - du, du, self._one_minus_fraction[rows], self._fraction[rows],
@@ -547,11 +573,59 @@ class PatternTorques:
         if self._grid is None:
             raise InputError("grid_deg", "PatternTorques was made without grid_deg; grid_torque needs it")
         offset, one_minus_du, du, arms = self._grid
+        if self.compiled:
+            return _kernels().grid_torque(*self._kernel_tables(), np.ascontiguousarray(index, dtype=np.int64),
+                                          np.ascontiguousarray(rows, dtype=np.int64))
         corner = offset[index][..., None] + self._column[rows][None]
         force = _blend(one_minus_du.take(index, axis=0), du.take(index, axis=0), self._one_minus_fraction[rows],
                        self._fraction[rows], *_corners(self._surface._force_table, corner))
         force *= arms.take(index, axis=0)
         return np.add.reduce(force, axis=-1)
+
+    def walk(self, grid_deg, gravity_grid, pending, first, direction, sign, counter, start_deg, net_start, *,
+             negate: bool):
+        """The resting-angle search's walk along the grid (``synergysim.protocol._kernels.walk_grid``):
+        ``(bracket_lo, bracket_hi, net_lo, net_hi)`` (degrees, N·m; NaN for a pattern that meets
+        no zero before the grid's end), each pattern of ``pending`` taken from grid index
+        ``first`` in ``direction`` until its net torque ``muscle + gravity_grid - counter``
+        (negated with ``negate``) turns against ``sign``. None without the compiled loops or a grid."""
+        if not self.compiled or self._grid is None:
+            return None
+        n = self.n_patterns
+        out = [np.full(n, np.nan) for _ in range(4)]
+        as_int = [np.ascontiguousarray(v, dtype=np.int64) for v in (pending, first, direction)]
+        as_float = [np.ascontiguousarray(np.broadcast_to(v, (n,)), dtype=float) for v in (sign, counter, start_deg, net_start)]
+        _kernels().walk_grid(*self._kernel_tables(), np.ascontiguousarray(grid_deg, dtype=float),
+                             np.ascontiguousarray(gravity_grid, dtype=float), *as_int, *as_float, bool(negate), *out)
+        return tuple(out)
+
+    def refine(self, rows, lo, hi, f_lo, f_hi, counter, *, gravity_spline, negate: bool, tolerance_deg: float):
+        """The zeros of the net torque ``muscle + gravity - counter`` (negated with ``negate``)
+        of patterns ``rows`` in the brackets ``[lo, hi]`` (degrees) where it is ``f_lo`` and
+        ``f_hi`` (N·m, finite), to ``tolerance_deg``
+        (``synergysim.protocol._kernels.refine``: the Illinois method of
+        :meth:`synergysim.evolve.StaticRestingAngle._refine`, the same bits), the gravity moment
+        from ``gravity_spline`` (a ``CubicSpline``). None without the compiled loops."""
+        if not self.compiled:
+            return None
+        surface = self._surface
+        n_levels, n_names = surface._force_table.shape[1:]
+        angles = surface.angles_deg
+        arrays = [np.ascontiguousarray(v, dtype=float) for v in (lo, hi, f_lo, f_hi, np.broadcast_to(counter, np.shape(lo)))]
+        return _kernels().refine(surface._force_table.reshape(-1), n_levels, n_names, float(angles[0]),
+                                 float(angles[1] - angles[0]), surface._arms, self._column, self._one_minus_fraction,
+                                 self._fraction, np.ascontiguousarray(gravity_spline.x, dtype=float),
+                                 np.ascontiguousarray(gravity_spline.c, dtype=float),
+                                 np.ascontiguousarray(rows, dtype=np.int64), *arrays, bool(negate), float(tolerance_deg))
+
+    def _kernel_tables(self):
+        """The tables the compiled grid loops read: the force table, its shape, the grid's cells
+        and moment arms, each pattern's level columns and fractions."""
+        n_levels, n_names = self._surface._force_table.shape[1:]
+        offset, one_minus_du, du, arms = self._grid
+        return (self._surface._force_table.reshape(-1), n_levels, n_names, np.ascontiguousarray(offset, dtype=np.int64),
+                np.ascontiguousarray(one_minus_du).reshape(-1), np.ascontiguousarray(du).reshape(-1),
+                np.ascontiguousarray(arms), self._column, self._one_minus_fraction, self._fraction)
 
     def grid_bounds(self, rows):
         """Bounds of :meth:`grid_torque` over blocks of :attr:`block` consecutive grid angles

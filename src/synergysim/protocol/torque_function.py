@@ -50,13 +50,19 @@ class ModelKnee:
     def gravity_moment(self, angle_deg):
         return self.surface.gravity_moment(angle_deg)
 
-    def pattern_torques(self, activations, *, grid_deg=None):
+    def gravity_spline(self):
+        """The spline :meth:`gravity_moment` evaluates (the surface's, :meth:`TorqueSurface.gravity_spline`),
+        or None when the surface has none."""
+        spline = getattr(self.surface, "gravity_spline", None)
+        return spline() if spline is not None else None
+
+    def pattern_torques(self, activations, *, grid_deg=None, compiled: bool = True):
         """The fast evaluator's per-pattern torques (:meth:`TorqueSurface.pattern_torques`: the
         same torques as :meth:`muscle_torque`, each pattern's activation cells found once, the
         angles of ``grid_deg`` once), or None when the surface has none (the resting-angle
         search then calls :meth:`muscle_torque`)."""
         make = getattr(self.surface, "pattern_torques", None)
-        return make(activations, grid_deg=grid_deg) if make is not None else None
+        return make(activations, grid_deg=grid_deg, compiled=compiled) if make is not None else None
 
     def release(self, start_angle_deg: float, activations, counter_torque_nm: float) -> float:
         """Final knee angle (deg) of forward dynamics with the knee free

@@ -361,9 +361,11 @@ LOCAL_CLUSTER_CONFIG = {
     "distributed.worker.memory.monitor-interval": "500ms",
 }
 
-#: The modules the units run (readers, EMG, the figures' data, the model and OpenSim, the searches).
+#: The modules the units run (readers, EMG, the figures' data, the model and OpenSim, the searches
+#: and their compiled loops).
 UNIT_MODULES = ("synergysim.study.stages", "synergysim.io", "synergysim.emg.trials", "synergysim.emg.activations",
-                "synergysim.report.figure_data", "synergysim.protocol", "synergysim.evolve", "sklearn.cluster")
+                "synergysim.report.figure_data", "synergysim.protocol", "synergysim.protocol._kernels",
+                "synergysim.evolve", "sklearn.cluster")
 
 
 def import_unit_modules() -> None:
