@@ -144,3 +144,23 @@ def test_numpy_is_used_where_the_compiled_loops_do_not_apply(surface, monkeypatc
     assert curves.walk(np.zeros(20), np.zeros(20), np.arange(3), np.zeros(30, int), np.ones(30, int), np.ones(30),
                        np.zeros(30), np.zeros(30), np.ones(30), negate=False) is None
     _same_resting_angles(surface, seed=9)
+
+
+def test_each_loop_is_compiled_once_whatever_arrays_it_is_given(surface):
+    # numba compiles a loop again for read-only or non-contiguous arrays (about a second each):
+    # a surface whose tables are read-only (as Dask hands them over) and broadcast inputs use
+    # the loops compiled at import
+    import pickle
+
+    copy = pickle.loads(pickle.dumps(surface))
+    for name in ("_force_table", "_arms"):
+        getattr(copy, name).setflags(write=False)
+    rng = np.random.default_rng(12)
+    A, start, counter = _populations(copy, rng, n=300)
+    StaticRestingAngle(copy).resting_angles_and_torque(A, start_angle_deg=np.broadcast_to(start[:1], (300,)),
+                                                       counter_torque_nm=counter)
+    curves = copy.pattern_torques(A[:, ::-1][:, ::-1], grid_deg=np.linspace(*copy.angle_range_deg, 30))
+    curves.muscle_torque(np.broadcast_to(20.0, (5,)), np.broadcast_to(np.int64(1), (5,)))
+    curves.grid_torque(np.broadcast_to(np.arange(3)[:, None], (3, 4)), np.arange(4))
+    for loop in (kernels.torque_at_angles, kernels.grid_torque, kernels.walk_grid, kernels.refine):
+        assert len(loop.signatures) == 1, loop

@@ -232,3 +232,29 @@ def refine(force, n_levels, n_names, angle0_deg, step_deg, arms, column, one_min
                 break
         out[j] = x
     return out
+
+
+def _load() -> None:
+    """Compile (or load from numba's cache) every loop now, on a tiny table: at import, so that a
+    process that forks workers after importing this module (the study's forkserver) hands them
+    the loops ready, instead of each worker loading them at its first search."""
+    force = np.zeros(2 * 2 * 1)
+    arms = np.zeros((2, 1))
+    cells = np.zeros((1, 1), dtype=np.int64)
+    fractions = np.zeros((1, 1))
+    one = np.zeros(1)
+    index = np.zeros(1, dtype=np.int64)
+    grid = np.array([0.0, 1.0])
+    spline = np.zeros((4, 1))
+    torque_at_angles(force, 2, 1, 0.0, 1.0, arms, cells, fractions, fractions, one, index)
+    grid_torque(force, 2, 1, np.zeros(2, dtype=np.int64), np.ones(2), np.zeros(2), arms, cells, fractions, fractions,
+                np.zeros((1, 1), dtype=np.int64), index)
+    walk_grid(force, 2, 1, np.zeros(2, dtype=np.int64), np.ones(2), np.zeros(2), arms, cells, fractions, fractions,
+              grid, np.zeros(2), index, index, index + 1, np.ones(1), one, one, np.ones(1), False,
+              np.full(1, np.nan), np.full(1, np.nan), np.full(1, np.nan), np.full(1, np.nan))
+    refine(force, 2, 1, 0.0, 1.0, arms, cells, fractions, fractions, grid, spline, index, one, np.ones(1), -np.ones(1),
+           np.ones(1), one, False, 1e-4)
+    spline_at(one, grid, spline)
+
+
+_load()

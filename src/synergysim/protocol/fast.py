@@ -452,11 +452,31 @@ class TorqueSurface:
             cache[key] = (cells, bounds)
         return cache[key]
 
+    def _kernel_tables(self):
+        """``(force, arms, angle0_deg, step_deg)``: the tendon-force table flattened and the moment
+        arms as the compiled loops read them (C-contiguous and writable: numba compiles a loop
+        again for a read-only array, e.g. one Dask handed over), the table's first angle and
+        step; made once."""
+        if "_kernel_cache" not in self.__dict__:
+            angles = self.angles_deg
+            self._kernel_cache = (_for_kernels(self._force_table.reshape(-1), float), _for_kernels(self._arms, float),
+                                  float(angles[0]), float(angles[1] - angles[0]))
+        return self._kernel_cache
+
     def __getstate__(self):
         data = self.__dict__.copy()
         data.pop("_gravity_spline", None)
         data.pop("_grid_cache", None)
+        data.pop("_kernel_cache", None)
         return data
+
+
+def _for_kernels(values, dtype) -> np.ndarray:
+    """``values`` as a C-contiguous, writable array of ``dtype`` (copied only when it is not one)."""
+    array = np.asarray(values, dtype=dtype)
+    if array.flags.c_contiguous and array.flags.writeable:
+        return array
+    return np.array(array, dtype=dtype, order="C")
 
 
 def _kernels():
@@ -541,6 +561,17 @@ class PatternTorques:
             self._grid, self._bounds = surface._grid_tables(grid_deg, self.block)
         # the compiled loops (synergysim.protocol._kernels: the same bits) for up to MAX_MUSCLES muscles
         self.compiled = bool(compiled) and n_names <= _kernels().MAX_MUSCLES
+        if self.compiled:
+            force, arms, angle0, step = surface._kernel_tables()
+            # (what every loop reads: the tables, their shape, each pattern's level columns and fractions)
+            self._tables = (force, n_levels, n_names)
+            self._patterns = tuple(_for_kernels(v, t) for v, t in ((self._column, np.int64),
+                                                                    (self._one_minus_fraction, float), (self._fraction, float)))
+            self._at_angles = (angle0, step, arms)
+            if self._grid is not None:
+                offset, one_minus_du, du, grid_arms = self._grid
+                self._grid_cells = (_for_kernels(offset, np.int64), _for_kernels(np.reshape(one_minus_du, -1), float),
+                                    _for_kernels(np.reshape(du, -1), float), _for_kernels(grid_arms, float))
 
     def muscle_torque(self, angle_deg, rows) -> np.ndarray:
         """Muscle torque (N·m, task-positive) of pattern ``rows[j]`` at ``angle_deg[j]``.
@@ -551,11 +582,8 @@ class PatternTorques:
         surface = self._surface
         n_levels, n_names = surface._force_table.shape[1:]
         if self.compiled:
-            angles = surface.angles_deg
-            return _kernels().torque_at_angles(
-                surface._force_table.reshape(-1), n_levels, n_names, float(angles[0]), float(angles[1] - angles[0]),
-                surface._arms, self._column, self._one_minus_fraction, self._fraction,
-                np.ascontiguousarray(angle_deg, dtype=float), np.ascontiguousarray(rows, dtype=np.int64))
+            return _kernels().torque_at_angles(*self._tables, *self._at_angles, *self._patterns,
+                                               _for_kernels(angle_deg, float), _for_kernels(rows, np.int64))
         i, du = surface._angle_cells(np.asarray(angle_deg, dtype=float))
         corner = (i * (n_levels * n_names))[:, None] + self._column[rows]
         force = _blend(1 - du, du, self._one_minus_fraction[rows], self._fraction[rows],
@@ -574,8 +602,8 @@ class PatternTorques:
             raise InputError("grid_deg", "PatternTorques was made without grid_deg; grid_torque needs it")
         offset, one_minus_du, du, arms = self._grid
         if self.compiled:
-            return _kernels().grid_torque(*self._kernel_tables(), np.ascontiguousarray(index, dtype=np.int64),
-                                          np.ascontiguousarray(rows, dtype=np.int64))
+            return _kernels().grid_torque(*self._tables, *self._grid_cells, *self._patterns,
+                                          _for_kernels(index, np.int64), _for_kernels(rows, np.int64))
         corner = offset[index][..., None] + self._column[rows][None]
         force = _blend(one_minus_du.take(index, axis=0), du.take(index, axis=0), self._one_minus_fraction[rows],
                        self._fraction[rows], *_corners(self._surface._force_table, corner))
@@ -593,10 +621,10 @@ class PatternTorques:
             return None
         n = self.n_patterns
         out = [np.full(n, np.nan) for _ in range(4)]
-        as_int = [np.ascontiguousarray(v, dtype=np.int64) for v in (pending, first, direction)]
-        as_float = [np.ascontiguousarray(np.broadcast_to(v, (n,)), dtype=float) for v in (sign, counter, start_deg, net_start)]
-        _kernels().walk_grid(*self._kernel_tables(), np.ascontiguousarray(grid_deg, dtype=float),
-                             np.ascontiguousarray(gravity_grid, dtype=float), *as_int, *as_float, bool(negate), *out)
+        as_int = [_for_kernels(v, np.int64) for v in (pending, first, direction)]
+        as_float = [_for_kernels(np.broadcast_to(v, (n,)), float) for v in (sign, counter, start_deg, net_start)]
+        _kernels().walk_grid(*self._tables, *self._grid_cells, *self._patterns, _for_kernels(grid_deg, float),
+                             _for_kernels(gravity_grid, float), *as_int, *as_float, bool(negate), *out)
         return tuple(out)
 
     def refine(self, rows, lo, hi, f_lo, f_hi, counter, *, gravity_spline, negate: bool, tolerance_deg: float):
@@ -608,24 +636,10 @@ class PatternTorques:
         from ``gravity_spline`` (a ``CubicSpline``). None without the compiled loops."""
         if not self.compiled:
             return None
-        surface = self._surface
-        n_levels, n_names = surface._force_table.shape[1:]
-        angles = surface.angles_deg
-        arrays = [np.ascontiguousarray(v, dtype=float) for v in (lo, hi, f_lo, f_hi, np.broadcast_to(counter, np.shape(lo)))]
-        return _kernels().refine(surface._force_table.reshape(-1), n_levels, n_names, float(angles[0]),
-                                 float(angles[1] - angles[0]), surface._arms, self._column, self._one_minus_fraction,
-                                 self._fraction, np.ascontiguousarray(gravity_spline.x, dtype=float),
-                                 np.ascontiguousarray(gravity_spline.c, dtype=float),
-                                 np.ascontiguousarray(rows, dtype=np.int64), *arrays, bool(negate), float(tolerance_deg))
-
-    def _kernel_tables(self):
-        """The tables the compiled grid loops read: the force table, its shape, the grid's cells
-        and moment arms, each pattern's level columns and fractions."""
-        n_levels, n_names = self._surface._force_table.shape[1:]
-        offset, one_minus_du, du, arms = self._grid
-        return (self._surface._force_table.reshape(-1), n_levels, n_names, np.ascontiguousarray(offset, dtype=np.int64),
-                np.ascontiguousarray(one_minus_du).reshape(-1), np.ascontiguousarray(du).reshape(-1),
-                np.ascontiguousarray(arms), self._column, self._one_minus_fraction, self._fraction)
+        arrays = [_for_kernels(np.broadcast_to(v, np.shape(lo)), float) for v in (lo, hi, f_lo, f_hi, counter)]
+        return _kernels().refine(*self._tables, *self._at_angles, *self._patterns,
+                                 _for_kernels(gravity_spline.x, float), _for_kernels(gravity_spline.c, float),
+                                 _for_kernels(rows, np.int64), *arrays, bool(negate), float(tolerance_deg))
 
     def grid_bounds(self, rows):
         """Bounds of :meth:`grid_torque` over blocks of :attr:`block` consecutive grid angles
