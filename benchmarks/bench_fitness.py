@@ -13,7 +13,9 @@ Workloads
 ---------
 - **resting-angle search**: the ``StaticRestingAngle.resting_angles`` calls of the batched GA on
   4 recordings x 6 trials of the OpenSim knee (20 generations x 50 patterns: 80 calls of 300
-  patterns, recorded once from a GA run); *after* also with the whole grid in one evaluation
+  patterns, recorded once from a GA run); *after* also with numpy's operations
+  (``compiled=False``: the reference the compiled loops of ``synergysim.protocol._kernels`` are
+  held to, issue 22's third step) and, in numpy, with the whole grid in one evaluation
   (``walk_chunks = ()``) instead of the walk one, two, four, ... angles ahead;
 - **batched GA**: ``evolve_trials_batched`` on the same 4 recordings (what a study's trial stage
   runs per recording);
@@ -23,7 +25,9 @@ Workloads
   scans the loaded libraries).
 
 With ``--tasks resting,ga`` only those workloads run (the GA's own step against main:
-``--baseline d77431b --tasks resting,ga --json benchmarks/bench_fitness_ga.json``); the GA
+``--baseline d77431b --tasks resting,ga --json benchmarks/bench_fitness_ga.json``; the compiled
+loops against main before them: ``--baseline 6806472 --tasks resting,ga --json
+benchmarks/bench_fitness_compiled.json``); the GA
 workload then also reports its time per recording (trial group) and, from one more process of
 *after*, where that time goes (each function's inclusive time in the GA, through wrappers that
 time every call: ``shares``).
@@ -108,7 +112,7 @@ def worker_capture(data: Path):
     return {"calls": len(calls), "patterns": int(sum(len(c[0]) for c in calls))}
 
 
-def worker_resting(data: Path, repeats: int, whole_grid: bool = False):
+def worker_resting(data: Path, repeats: int, whole_grid: bool = False, numpy_only: bool = False):
     import numpy as np
 
     from synergysim.evolve import StaticRestingAngle
@@ -116,7 +120,8 @@ def worker_resting(data: Path, repeats: int, whole_grid: bool = False):
     knee = _knee()
     stored = np.load(data / "calls.npz")
     calls = [(stored[f"a{i:03d}"], stored[f"s{i:03d}"], stored[f"c{i:03d}"]) for i in range(len(stored.files) // 3)]
-    search = StaticRestingAngle(knee)
+    # numpy_only: the numpy operations the compiled loops are held to (compiled=False, issue 22's third step)
+    search = StaticRestingAngle(knee, compiled=False) if numpy_only or whole_grid else StaticRestingAngle(knee)
     if whole_grid:
         search.walk_chunks = ()
     digest = hashlib.sha1()
@@ -208,6 +213,8 @@ def worker_shares(data: Path, repeats: int):
              (PatternTorques, "grid_torque", "  walk: torques on the grid"),
              (StaticRestingAngle, "_refine", "  refinement (Illinois) in the brackets"),
              (PatternTorques, "muscle_torque", "    its torques"),
+             (PatternTorques, "walk", "  compiled walk along the grid"),
+             (PatternTorques, "refine", "  compiled refinement (Illinois) in the brackets"),
              (batched, "_offspring", "offspring (tournament, SBX, PM, repair, duplicates)"),
              (batched, "_fresh", "  duplicates")]
     for owner, name, label in parts:
@@ -226,7 +233,8 @@ def worker_shares(data: Path, repeats: int):
             for label in order if label in best}
 
 
-WORKERS = {"capture": worker_capture, "resting": worker_resting, "resting_whole_grid": None, "ga": worker_ga,
+WORKERS = {"capture": worker_capture, "resting": worker_resting, "resting_whole_grid": None, "resting_numpy": None,
+           "ga": worker_ga,
            "locate": worker_locate, "shares": worker_shares}
 
 
@@ -262,6 +270,8 @@ def main(argv=None) -> dict:
             result = worker_capture(args.data)
         elif args.worker == "resting_whole_grid":
             result = worker_resting(args.data, args.repeats, whole_grid=True)
+        elif args.worker == "resting_numpy":
+            result = worker_resting(args.data, args.repeats, numpy_only=True)
         else:
             result = WORKERS[args.worker](args.data, args.repeats)
         print(json.dumps(result))
@@ -288,6 +298,7 @@ def main(argv=None) -> dict:
                 row[f"{task}_after"] = _subprocess(new_src, task, data, args.repeats)
             if "resting" in tasks:
                 row["resting_whole_grid_after"] = _subprocess(new_src, "resting_whole_grid", data, args.repeats)
+                row["resting_numpy_after"] = _subprocess(new_src, "resting_numpy", data, args.repeats)
             rounds.append(row)
             print(json.dumps({k: round(v["cpu_s"], 3) for k, v in row.items()}), file=sys.stderr)
         shares = _subprocess(new_src, "shares", data, args.repeats) if "ga" in tasks else None
@@ -306,6 +317,11 @@ def main(argv=None) -> dict:
         summary["resting"]["whole_grid_cpu_s"] = median("resting_whole_grid_after")
         summary["resting"]["whole_grid_identical"] = all(r["resting_whole_grid_after"]["hash"] == r["resting_after"]["hash"]
                                                          for r in rounds)
+        summary["resting"]["numpy_cpu_s"] = median("resting_numpy_after")
+        summary["resting"]["numpy_identical"] = all(r["resting_numpy_after"]["hash"] == r["resting_after"]["hash"]
+                                                    for r in rounds)
+        summary["resting"]["ratio_compiled_numpy"] = statistics.median(
+            r["resting_after"]["cpu_s"] / r["resting_numpy_after"]["cpu_s"] for r in rounds)
     if "ga" in tasks:
         n_groups = rounds[0]["ga_after"]["recordings"]
         summary["ga"]["before_ms_per_recording"] = 1000 * summary["ga"]["before_cpu_s"] / n_groups
@@ -327,7 +343,9 @@ def main(argv=None) -> dict:
         print(f"| {labels[task]} | {s[task]['before_cpu_s']:.3f} | {s[task]['after_cpu_s']:.3f} | "
               f"{s[task]['ratio_after_before']:.2f} | {s[task]['identical_results']} |")
     if "resting" in tasks:
-        print(f"\nwhole grid in one evaluation: {s['resting']['whole_grid_cpu_s']:.3f} CPU s "
+        print(f"\nnumpy's operations (compiled=False): {s['resting']['numpy_cpu_s']:.3f} CPU s, compiled / numpy "
+              f"{s['resting']['ratio_compiled_numpy']:.2f} (same angles: {s['resting']['numpy_identical']}); "
+              f"the whole grid in one numpy evaluation: {s['resting']['whole_grid_cpu_s']:.3f} CPU s "
               f"(same angles: {s['resting']['whole_grid_identical']})")
     if "ga" in tasks:
         print(f"\nGA per recording: {s['ga']['before_ms_per_recording']:.1f} -> {s['ga']['after_ms_per_recording']:.1f} ms CPU")

@@ -9,8 +9,8 @@ What they save is numpy's cost per call: the search asks for a few hundred patte
 many times, and each numpy operation on arrays that small costs more in its call than in its
 arithmetic.
 
-Compiled on first use and cached beside this file (numba's ``cache=True``): about a second once
-per installation, a few milliseconds per process after that.
+Compiled at import and cached beside this file (numba's ``cache=True``): about 3 s once per
+installation, a fraction of a second per process after that.
 """
 
 from __future__ import annotations
