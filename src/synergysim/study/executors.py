@@ -188,8 +188,10 @@ class DaskExecutor:
                                               name="synergysim-dask-start", daemon=True)
             self._starting.start()
             # and this process imports what its own stages will need (the activations, the model, the
-            # analyses) meanwhile, rather than between the parallel stages, beside the workers' model build
-            threading.Thread(target=import_unit_modules, name="synergysim-imports", daemon=True).start()
+            # analyses) meanwhile, rather than between the parallel stages, beside the workers' model
+            # build; not the searches' compiled loops, which only the workers run
+            threading.Thread(target=import_unit_modules, args=(CLIENT_MODULES,), name="synergysim-imports",
+                             daemon=True).start()
 
     def _start_local(self, workers: int):
         try:
@@ -368,11 +370,17 @@ UNIT_MODULES = ("synergysim.study.stages", "synergysim.io", "synergysim.emg.tria
                 "synergysim.evolve", "sklearn.cluster")
 
 
-def import_unit_modules() -> None:
-    """Import :data:`UNIT_MODULES`: a worker's first units would otherwise pay about 2 s of imports."""
+#: What the main process of a local cluster imports while the cluster starts: the units' modules
+#: but the searches' compiled loops (numba's import and their load, about 0.6 s of CPU while the
+#: cores are busy starting the cluster; the trial units run on the workers).
+CLIENT_MODULES = tuple(name for name in UNIT_MODULES if name != "synergysim.protocol._kernels")
+
+
+def import_unit_modules(names=UNIT_MODULES) -> None:
+    """Import ``names`` (:data:`UNIT_MODULES`): a worker's first units would otherwise pay about 2 s of imports."""
     import importlib
 
-    for name in UNIT_MODULES:
+    for name in names:
         importlib.import_module(name)
 
 
