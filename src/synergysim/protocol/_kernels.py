@@ -52,20 +52,27 @@ def _sum_as_numpy(v, n):
 
 
 @numba.njit(cache=True, inline="always")
+def _tendon_force(force, c, n_names, up, one_minus_dv, dv, one_minus_du, du):
+    """The bilinear blend of ``synergysim.protocol.fast._blend`` of the table's four corners from
+    the flat index ``c`` of the lower one: along the activation, then along the angle."""
+    low = one_minus_dv * force[c]
+    low += dv * force[c + n_names]
+    high = one_minus_dv * force[c + up]
+    high += dv * force[c + up + n_names]
+    low *= one_minus_du
+    high *= du
+    low += high
+    return low
+
+
+@numba.njit(cache=True, inline="always")
 def _grid_pattern_torque(force, n_levels, n_names, offset, one_minus_du, du, arms, g, column, one_minus_dv, dv, r, v):
     """Muscle torque (N·m) of pattern ``r`` at grid angle ``g`` (``PatternTorques.grid_torque``)."""
     up = n_levels * n_names
-    a, b = one_minus_du[g], du[g]
     for m in range(n_names):
-        c = offset[g] + column[r, m]
-        low = one_minus_dv[r, m] * force[c]
-        low += dv[r, m] * force[c + n_names]
-        high = one_minus_dv[r, m] * force[c + up]
-        high += dv[r, m] * force[c + up + n_names]
-        low *= a
-        high *= b
-        low += high
-        v[m] = low * arms[g, m]
+        tendon = _tendon_force(force, offset[g] + column[r, m], n_names, up, one_minus_dv[r, m], dv[r, m],
+                               one_minus_du[g], du[g])
+        v[m] = tendon * arms[g, m]
     return _sum_as_numpy(v, n_names)
 
 
@@ -80,15 +87,8 @@ def _pattern_torque_at(force, n_levels, n_names, angle0_deg, step_deg, arms, col
     a = 1 - du
     i1 = min(i + 1, n_angles - 1)
     for m in range(n_names):
-        c = i * up + column[r, m]
-        low = one_minus_dv[r, m] * force[c]
-        low += dv[r, m] * force[c + n_names]
-        high = one_minus_dv[r, m] * force[c + up]
-        high += dv[r, m] * force[c + up + n_names]
-        low *= a
-        high *= du
-        low += high
-        v[m] = low * (a * arms[i, m] + du * arms[i1, m])
+        tendon = _tendon_force(force, i * up + column[r, m], n_names, up, one_minus_dv[r, m], dv[r, m], a, du)
+        v[m] = tendon * (a * arms[i, m] + du * arms[i1, m])
     return _sum_as_numpy(v, n_names)
 
 
