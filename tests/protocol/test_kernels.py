@@ -164,3 +164,23 @@ def test_each_loop_is_compiled_once_whatever_arrays_it_is_given(surface):
     curves.grid_torque(np.broadcast_to(np.arange(3)[:, None], (3, 4)), np.arange(4))
     for loop in (kernels.torque_at_angles, kernels.grid_torque, kernels.walk_grid, kernels.refine):
         assert len(loop.signatures) == 1, loop
+
+
+def test_without_a_cache_folder_the_loops_are_compiled_in_the_process_with_a_warning(surface, monkeypatch):
+    # numba raises at the decoration when it finds no folder to cache in (a read-only install and
+    # home): the loops are then compiled without its cache, and a warning says so and what to set
+    from numba.core import caching, config
+
+    monkeypatch.setattr(config, "CACHE_LOCATOR_CLASSES", "")
+    monkeypatch.setattr(caching.CacheImpl, "_locator_classes", [])
+    path = Path(kernels.__file__)
+    spec = importlib.util.spec_from_file_location("synergysim_kernels_without_cache", path)
+    module = importlib.util.module_from_spec(spec)
+    with pytest.warns(RuntimeWarning, match="NUMBA_CACHE_DIR") as caught:
+        spec.loader.exec_module(module)
+    assert len([w for w in caught if "cannot cache" in str(w.message)]) == 1
+    assert module._cached is False
+    rng = np.random.default_rng(3)
+    x = rng.uniform(-5.0, 5.0, 300)
+    spline = CubicSpline(np.linspace(-5.0, 5.0, 11), rng.standard_normal(11))
+    np.testing.assert_array_equal(module.spline_at(x, spline.x, spline.c), spline(x))

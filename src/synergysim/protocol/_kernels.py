@@ -15,15 +15,39 @@ installation, a fraction of a second per process after that.
 
 from __future__ import annotations
 
+import warnings
+
 import numba
 import numpy as np
+
+#: Whether numba can cache the loops (False once it has said it cannot: :func:`_compiled`).
+_cached = True
+
+
+def _compiled(**options):
+    """``numba.njit`` with its cache (``cache=True``) where numba finds a folder it can write (beside
+    this file, else the user's cache folder, or ``NUMBA_CACHE_DIR``); without one, compiled in
+    each process (about 3 s at import), with one warning that says so."""
+    def decorate(function):
+        global _cached
+        if _cached:
+            try:
+                return numba.njit(cache=True, **options)(function)
+            except RuntimeError as error:  # numba: "cannot cache function ...: no locator available"
+                _cached = False
+                warnings.warn(f"synergysim: numba cannot cache the resting-angle search's compiled loops ({error}); "
+                              "they are compiled in every process (about 3 s): set NUMBA_CACHE_DIR to a writable "
+                              "folder", RuntimeWarning, stacklevel=2)
+        return numba.njit(**options)(function)
+    return decorate
+
 
 #: Muscles a sum handles in numpy's order (:func:`_sum_as_numpy`): numpy's pairwise sum splits
 #: longer rows in halves, which the kernels do not follow.
 MAX_MUSCLES = 128
 
 
-@numba.njit(cache=True, inline="always")
+@_compiled(inline="always")
 def _sum_as_numpy(v, n):
     """``numpy.add.reduce`` of the ``n`` (at most 128) doubles ``v``, in numpy's order: one by one
     below 8, else in 8 running sums combined pairwise, the rest added one by one."""
@@ -51,7 +75,7 @@ def _sum_as_numpy(v, n):
     return 0.0 + total
 
 
-@numba.njit(cache=True, inline="always")
+@_compiled(inline="always")
 def _tendon_force(force, c, n_names, up, one_minus_dv, dv, one_minus_du, du):
     """The bilinear blend of ``synergysim.protocol.fast._blend`` of the table's four corners from
     the flat index ``c`` of the lower one: along the activation, then along the angle."""
@@ -65,7 +89,7 @@ def _tendon_force(force, c, n_names, up, one_minus_dv, dv, one_minus_du, du):
     return low
 
 
-@numba.njit(cache=True, inline="always")
+@_compiled(inline="always")
 def _grid_pattern_torque(force, n_levels, n_names, offset, one_minus_du, du, arms, g, column, one_minus_dv, dv, r, v):
     """Muscle torque (N·m) of pattern ``r`` at grid angle ``g`` (``PatternTorques.grid_torque``)."""
     up = n_levels * n_names
@@ -76,7 +100,7 @@ def _grid_pattern_torque(force, n_levels, n_names, offset, one_minus_du, du, arm
     return _sum_as_numpy(v, n_names)
 
 
-@numba.njit(cache=True, inline="always")
+@_compiled(inline="always")
 def _pattern_torque_at(force, n_levels, n_names, angle0_deg, step_deg, arms, column, one_minus_dv, dv, angle, r, v):
     """Muscle torque (N·m) of pattern ``r`` at ``angle`` (degrees; ``PatternTorques.muscle_torque``)."""
     n_angles = arms.shape[0]
@@ -92,7 +116,7 @@ def _pattern_torque_at(force, n_levels, n_names, angle0_deg, step_deg, arms, col
     return _sum_as_numpy(v, n_names)
 
 
-@numba.njit(cache=True)
+@_compiled()
 def torque_at_angles(force, n_levels, n_names, angle0_deg, step_deg, arms, column, one_minus_dv, dv, angle_deg, rows):
     """Muscle torque (N·m) of pattern ``rows[j]`` at ``angle_deg[j]`` (``PatternTorques.muscle_torque``).
 
@@ -108,7 +132,7 @@ def torque_at_angles(force, n_levels, n_names, angle0_deg, step_deg, arms, colum
     return out
 
 
-@numba.njit(cache=True)
+@_compiled()
 def grid_torque(force, n_levels, n_names, offset, one_minus_du, du, arms, column, one_minus_dv, dv, index, rows):
     """Muscle torque (N·m) of pattern ``rows[j]`` at grid angles ``index[:, j]`` (``PatternTorques.grid_torque``)."""
     n_steps, n_rows = index.shape
@@ -121,7 +145,7 @@ def grid_torque(force, n_levels, n_names, offset, one_minus_du, du, arms, column
     return out
 
 
-@numba.njit(cache=True)
+@_compiled()
 def walk_grid(force, n_levels, n_names, offset, one_minus_du, du, arms, column, one_minus_dv, dv, grid_deg,
               gravity_grid, pending, first, direction, sign, counter, start_deg, net_start, negate,
               bracket_lo, bracket_hi, net_lo, net_hi):
@@ -156,7 +180,7 @@ def walk_grid(force, n_levels, n_names, offset, one_minus_du, du, arms, column, 
             steps += 1
 
 
-@numba.njit(cache=True, inline="always")
+@_compiled(inline="always")
 def _piecewise_cubic(x, breaks, coefficients):
     """A cubic spline's value at ``x`` inside its breakpoints (``scipy.interpolate.CubicSpline``:
     its ``x`` and ``c``, shape (4, intervals)), in scipy's arithmetic: the interval ``[x_i,
@@ -185,7 +209,7 @@ def _piecewise_cubic(x, breaks, coefficients):
     return total
 
 
-@numba.njit(cache=True)
+@_compiled()
 def spline_at(x, breaks, coefficients):
     """:func:`_piecewise_cubic` at each of ``x``."""
     out = np.empty(x.size)
@@ -194,7 +218,7 @@ def spline_at(x, breaks, coefficients):
     return out
 
 
-@numba.njit(cache=True, error_model="numpy")
+@_compiled(error_model="numpy")
 def refine(force, n_levels, n_names, angle0_deg, step_deg, arms, column, one_minus_dv, dv, breaks, coefficients,
            rows, lo, hi, f_lo, f_hi, counter, negate, tolerance_deg):
     """The zeros of the net torque in the brackets ``[lo, hi]`` of patterns ``rows``
