@@ -211,7 +211,7 @@ def _piecewise_cubic(x, breaks, coefficients):
 
 @_compiled()
 def spline_at(x, breaks, coefficients):
-    """:func:`_piecewise_cubic` at each of ``x``."""
+    """:func:`_piecewise_cubic` at each of ``x`` (for the tests that hold it to scipy; not loaded at import)."""
     out = np.empty(x.size)
     for j in range(x.size):
         out[j] = _piecewise_cubic(x[j], breaks, coefficients)
@@ -278,7 +278,6 @@ def _load() -> None:
               np.full(1, np.nan), np.full(1, np.nan), np.full(1, np.nan), np.full(1, np.nan))
     refine(force, 2, 1, 0.0, 1.0, arms, cells, fractions, fractions, grid, spline, index, one, np.ones(1), -np.ones(1),
            np.ones(1), one, False, 1e-4)
-    spline_at(one, grid, spline)
 
 
 _load()
